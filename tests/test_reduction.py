@@ -8,6 +8,7 @@ import json
 import control
 import numpy as np
 import pytest
+import scipy.linalg
 
 import railrig
 from gallery import two_mass_chain
@@ -126,6 +127,46 @@ def test_balanced_keeps_unstable_part():
     assert np.sum(lam_red.real >= -margin) == np.sum(lam_full.real >= -margin)
     with pytest.raises(InputError, match="exactly one"):
         balanced_truncation(stand)
+
+
+def test_balanced_hankel_values_of_a_lightly_damped_weakly_observed_mode():
+    """The coach on its stand seen through one secondary deflection: the bogies' and
+    wheelsets' longitudinal mode (1.05 Hz, ζ = 4.6e-5) is nearly unobservable there, so in
+    Schur coordinates the controllability Gramian reaches 9e10 while σ₁ ≈ 1.
+    The Hankel singular values must still agree with SLICOT's Cholesky-factor route
+    (control.hsvd → AB13AD, Hammarling's method) on the same stable part, and the bound
+    must not depend on rounding (it scattered between 3.0e-2 and 7.1e-2 with the BLAS kernel
+    set when the Gramians' square roots were taken in Schur coordinates)."""
+    stand = railrig.state_space(railrig.load_model("coach-on-stand")).select(
+        outputs=["d_secondary_1L_z"])
+    red = balanced_truncation(stand, order=24)
+    hsv = red.hankel_singular_values
+    # the stable part railrig balanced, rebuilt from its reduced-and-kept split: the full
+    # system minus the kept marginally stable states has the same Hankel singular values as
+    # the stable part, which control.hsvd cannot take directly (it refuses unstable systems)
+    A, B, C = stand.A, stand.B, stand.C
+    lam, X = np.linalg.eig(A)
+    # the free rolling pair sits at |λ| ~ 1e-5 rad/s, every other eigenvalue at |λ| > 1 rad/s
+    keep = np.abs(lam) > 1e-2
+    assert np.count_nonzero(~keep) == red.info["marginally_stable_states"]
+    # real block-diagonal modal form (scipy.linalg.cdf2rdf), restricted to the stable modes
+    wr, vr = scipy.linalg.cdf2rdf(lam, X)
+    vri = np.linalg.inv(vr)
+    As = wr[np.ix_(keep, keep)]
+    sys_c = control.ss(As, vri[keep] @ B, C @ vr[:, keep], np.zeros((C.shape[0], B.shape[1])))
+    ref = np.sort(np.abs(np.asarray(control.hsvd(sys_c))))[::-1]
+    big = ref > 1e-3 * ref[0]
+    # the singular values above 1e-3 σ₁ agree with SLICOT to 1e-7 σ₁ (measured ≤ 4e-10 σ₁ on
+    # four kernel sets; below ~1e-5 σ₁ both routes are at the rounding level of the
+    # Gramians and differ by up to 2e-5 σ₁, so those are not compared)
+    np.testing.assert_allclose(hsv[big], ref[big], rtol=0, atol=1e-7 * ref[0])
+    # the bound, 2 Σ_{k>r} σ_k, dominated by σ_23…σ_26 (≥ 2e-4 σ₁): within 2 % of SLICOT's
+    # (the tail below 1e-5 σ₁ contributes ≤ 1e-4 σ₁ of rounding, 2.5 % of 4.2e-3 at most)
+    r = red.info["balanced_states"]
+    assert red.error_bound == pytest.approx(2 * ref[r:].sum(), rel=2e-2)
+    f = np.geomspace(0.05, 200.0, 4000)
+    err = _hinf(stand, red.system, f)
+    assert err <= red.error_bound * (1 + 1e-9)
 
 
 # ----------------------------------------------------------------------- modal truncation

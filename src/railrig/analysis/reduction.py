@@ -341,6 +341,56 @@ def _sqrt_factor(W: np.ndarray) -> np.ndarray:
     return U * np.sqrt(np.clip(e, 0.0, None))[None, :]
 
 
+#: Largest condition number of the real modal basis for which the Gramians are computed in
+#: it; above it (nearly defective eigenvalues) they are computed in the Schur coordinates.
+MODAL_BASIS_MAX_CONDITION = 1e8
+
+
+def _scaled_modal_basis(A: np.ndarray, B: np.ndarray, C: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Real modal coordinates, each mode scaled so that its input and output weights are equal.
+
+    Returns ``(R, R⁻¹)`` with ``R⁻¹ A R`` block diagonal (1 × 1 blocks for real eigenvalues,
+    2 × 2 blocks ``[Re x, Im x]`` for complex pairs) and each block's rows of ``R⁻¹ B`` and
+    columns of ``C R`` of equal Frobenius norm, or ``None`` when the basis is too ill-conditioned
+    (``κ(R) > MODAL_BASIS_MAX_CONDITION``).  In these coordinates the diagonal entries of the
+    two Gramians are of the size of the mode's Hankel singular value, so neither Gramian holds
+    entries far larger than the products that decide the small singular values (see
+    :func:`balanced_truncation`).
+    """
+    n = A.shape[0]
+    lam, X = np.linalg.eig(A)
+    cols, sizes = [], []
+    used = np.zeros(n, dtype=bool)
+    for k in np.argsort(-lam.imag, kind="stable"):
+        if used[k]:
+            continue
+        used[k] = True
+        if lam[k].imag > 0:
+            free = np.flatnonzero(~used)
+            j = free[np.argmin(np.abs(lam[free] - lam[k].conjugate()))]
+            used[j] = True
+            cols += [X[:, k].real, X[:, k].imag]
+            sizes.append(2)
+        else:
+            cols.append(X[:, k].real)
+            sizes.append(1)
+    R = np.column_stack(cols)
+    if len(cols) != n or not np.isfinite(R).all() or np.linalg.cond(R) > MODAL_BASIS_MAX_CONDITION:
+        return None
+    Ri = np.linalg.inv(R)
+    Bm, Cm = Ri @ B, C @ R
+    scale = np.ones(n)
+    start = 0
+    for size in sizes:
+        nb = np.linalg.norm(Bm[start:start + size])
+        nc = np.linalg.norm(Cm[:, start:start + size])
+        if nb > 0.0 and nc > 0.0:
+            scale[start:start + size] = np.sqrt(nc / nb)
+        start += size
+    return R / scale[None, :], scale[:, None] * Ri
+
+
 def balanced_truncation(source: Model | StateSpace, *, order: int | None = None,
                         tol: float | None = None, speed: float | None = None,
                         ) -> ReducedModel:
@@ -360,6 +410,20 @@ def balanced_truncation(source: Model | StateSpace, *, order: int | None = None,
     of rigid-body motion, undamped and unstable ones: within their rounding bound of the
     imaginary axis or right of it) are kept exactly and not balanced (their Gramians do not
     exist); the Gramians of the rest are computed only once that part is confirmed stable.
+
+    The Gramians are solved in real modal coordinates in which every mode's rows of ``B`` and
+    columns of ``C`` have equal norm (Hankel singular values do not depend on the coordinates).
+    In the Schur coordinates of a model with a lightly damped, weakly observed mode (the
+    bogies' and wheelsets' longitudinal mode of the coach on its stand, 1.05 Hz, ζ = 4.6e-5,
+    seen through one secondary deflection) the controllability Gramian reaches 9e10 while
+    σ₁ ≈ 1: its eigenvalues below eps·‖W_c‖ ≈ 2e-5 are rounding, its square-root factor loses
+    the directions that decide the small singular values, and these came out at that rounding
+    level (the bound varied between 3.0e-2 and 7.1e-2 with the BLAS kernel set, against
+    4.24e-3 from Cholesky factors computed directly by Hammarling's method; Hammarling, IMA J.
+    Numer. Anal. 2 (1982)
+    303–323).  In the scaled modal coordinates the two agree.  When the modal basis is
+    ill-conditioned (``κ > MODAL_BASIS_MAX_CONDITION``, nearly defective eigenvalues) the Schur
+    coordinates are used.
 
     Returns
     -------
@@ -397,6 +461,10 @@ def balanced_truncation(source: Model | StateSpace, *, order: int | None = None,
     if np.any(zero_s | (lam_s.real >= -tol_s)):
         raise AnalysisError(f"balanced truncation of '{full.name}': the part to balance is not "
                             "asymptotically stable within rounding; its Gramians do not exist")
+    basis = _scaled_modal_basis(A_s, B_s, C_s)
+    if basis is not None:
+        R, Ri = basis
+        A_s, B_s, C_s = Ri @ A_s @ R, Ri @ B_s, C_s @ R
     Wc = sla.solve_continuous_lyapunov(A_s, -B_s @ B_s.T)
     Wo = sla.solve_continuous_lyapunov(A_s.T, -C_s.T @ C_s)
     Lc, Lo = _sqrt_factor(Wc), _sqrt_factor(Wo)
@@ -548,7 +616,7 @@ def compare(reduced: ReducedModel, band: tuple[float, float] = (0.1, 50.0),
     mf = modal_analysis(full)
     lam_r, zero_r, tol_r = zero_eigenvalues(red.A)  # zero: railrig.equations.spectrum's rule
     osc = lam_r[(lam_r.imag > tol_r) & ~zero_r]
-    osc = osc[np.abs(osc) / (2 * np.pi) <= hi]
+    osc = osc[(np.abs(osc) / (2 * np.pi) >= lo) & (np.abs(osc) / (2 * np.pi) <= hi)]  # in the band
     rows = []
     if osc.size and mf.modes:
         from scipy.optimize import linear_sum_assignment
