@@ -20,6 +20,7 @@ from railrig.diagnosis.protocol import (
     expected_calibration_error,
     run_protocol,
 )
+from railrig.errors import InputError
 
 DAMPERS = [f"elements.secondary_{s}.c[2]" for s in ("1L", "1R", "2L", "2R")]
 
@@ -144,3 +145,213 @@ def test_cli_evaluate(family_a, family_b, tmp_path, capsys):
     assert doc["scores"][0]["set_name"] == "held" and doc["scores"][0]["name"] == "fuzzy"
     assert (tmp_path / "rel.png").stat().st_size > 5000
     assert main(["evaluate", str(a), "--test", str(tmp_path / "none.nc")]) == 2
+
+
+# ---------------------------------------------------------------- cross-fitted calibration,
+# the binomial uncertainty of the ECE and the "unknown" distance test
+
+SPRINGS = [f"elements.secondary_{s}.k[2]" for s in ("1L", "2R")]
+
+
+@pytest.fixture(scope="module")
+def family_c(coach, corner_set):
+    # the training family's ranges, other seeds: calibration should carry over to it
+    return D.build_dataset(coach, candidates=DAMPERS, n_conditions=10, severities=(0.3, 0.8),
+                           healthy=3, seed=313, feature_set=corner_set, tolerance=0.03,
+                           damper_drift=(-0.05, 0.05), gain_error=0.01)
+
+
+@pytest.fixture(scope="module")
+def novel_springs(coach, corner_set):
+    # faults of elements outside the candidate set (secondary springs, 70 % lost), own seed
+    return D.build_dataset(coach, candidates=SPRINGS, n_conditions=6, severities=(0.7,),
+                           per_severity=False, healthy=0, seed=555, feature_set=corner_set,
+                           tolerance=0.04, damper_drift=(-0.08, 0.08), gain_error=0.015)
+
+
+@pytest.fixture(scope="module")
+def cross_fitted(coach, family_a):
+    from railrig.diagnosis.protocol import cross_fit
+
+    trainers = {"neural": lambda t: D.NeuralDiagnoser(seed=0, n_members=2).fit(t),
+                "fuzzy": lambda t: D.FuzzyDiagnoser(inference="pattern").fit(t, coach)}
+    return {name: cross_fit(tr, family_a, n_folds=5, seed=0) for name, tr in trainers.items()}
+
+
+def test_ece_sampling_against_monte_carlo():
+    from railrig.diagnosis.protocol import ece_sampling
+
+    # 3 bins of fixed confidence; a calibrated diagnoser is right with exactly that
+    # probability. Monte Carlo of the ECE over 20000 seeded draws against the exact null
+    rng = np.random.default_rng(7)
+    conf = np.repeat([0.35, 0.75, 0.95], [12, 30, 58])
+    draws = np.array([expected_calibration_error(conf, rng.random(conf.size) < conf)[0]
+                      for _ in range(20000)])
+    _, table = expected_calibration_error(conf, rng.random(conf.size) < conf)
+    sd, null = ece_sampling(table)
+    # Monte Carlo standard error of the mean: std/sqrt(20000) ~ 2.5e-4; 5 of them
+    assert null == pytest.approx(draws.mean(), abs=5 * draws.std() / np.sqrt(draws.size))
+    # far from calibration (right 50 % of the time at confidence 0.95, 400 cases) the ECE is
+    # |acc - 0.95|, linear in the binomial accuracy: the delta-method sd must match the
+    # Monte Carlo spread. Sampling error of a standard deviation from 4000 draws ~1.1 %;
+    # the add-one estimate moves p by < 0.3 %: 5 % tolerance
+    conf = np.full(400, 0.95)
+    ece = []
+    est = []
+    for _ in range(4000):
+        e, t = expected_calibration_error(conf, rng.random(400) < 0.5)
+        ece.append(e)
+        est.append(ece_sampling(t)[0])
+    assert np.mean(est) == pytest.approx(np.std(ece), rel=0.05)
+    assert np.mean(est) == pytest.approx(np.sqrt(0.25 / 400), rel=0.05)
+
+
+def test_condition_folds_cover_each_condition_once(family_a):
+    from railrig.diagnosis.protocol import condition_folds
+
+    folds = condition_folds(family_a, 4, seed=3)
+    cases = np.sort(np.concatenate(folds))
+    np.testing.assert_array_equal(cases, np.arange(family_a.sizes["case"]))
+    groups = [set(family_a["group"].values[f]) for f in folds]
+    assert all(not (g & h) for i, g in enumerate(groups) for h in groups[i + 1:])
+    assert sorted(len(g) for g in groups) == [2, 2, 3, 3]  # 10 conditions in 4 folds
+    with pytest.raises(InputError, match="2 <= folds <= 10"):
+        condition_folds(family_a, 11)
+
+
+def test_novelty_distance_is_chi_distributed_for_gaussian_clusters():
+    from scipy.stats import chi2
+
+    from railrig.diagnosis.novelty import NoveltyTest
+
+    # two Gaussian classes in 5 features whose means move linearly with payload and speed;
+    # with 4000 training cases per class the shrinkage is small and the squared
+    # Mahalanobis distance of fresh cases follows chi-square with 5 degrees of freedom
+    rng = np.random.default_rng(11)
+    A = rng.normal(size=(5, 5))
+    cov = A @ A.T + np.eye(5)
+    chol = np.linalg.cholesky(cov)
+
+    def draw(n, shift):
+        p, v = rng.uniform(0, 8000, n), rng.uniform(20, 50, n)
+        F = shift + np.outer(p / 1e4, [1, -2, 0, 3, 1]) + np.outer(v / 50, [0, 1, 2, -1, 4]) \
+            + rng.normal(size=(n, 5)) @ chol.T
+        return F, p, v
+
+    Fa, pa, va = draw(4000, 0.0)
+    Fb, pb, vb = draw(4000, 5.0)
+    test = NoveltyTest().fit(np.vstack([Fa, Fb]), np.r_[pa, pb], np.r_[va, vb],
+                             ["a"] * 4000 + ["b"] * 4000)
+    F, p, v = draw(3000, 0.0)
+    d = test.distance(F, p, v, ["a"] * 3000)
+    beyond = np.mean(d ** 2 > chi2.ppf(0.95, 5))
+    # binomial sd of a 5 % rate over 3000 cases: 0.4 %; 4 of them, plus the small bias of
+    # the shrinkage (towards fewer far cases)
+    assert beyond == pytest.approx(0.05, abs=0.016)
+    # the other class's cases against 'a': d² is non-central chi-square with
+    # lambda = delta' inv(cov) delta, so the share beyond the 95 % point is the test's power
+    from scipy.stats import ncx2
+
+    delta = np.full(5, 5.0)
+    power = ncx2.sf(chi2.ppf(0.95, 5), 5, delta @ np.linalg.solve(cov, delta))
+    Fb2, pb2, vb2 = draw(2000, 5.0)
+    far = np.mean(test.distance(Fb2, pb2, vb2, ["a"] * 2000) ** 2 > chi2.ppf(0.95, 5))
+    # binomial sd on 2000 cases at most 1.1 %; 4 of them plus the shrinkage bias
+    assert far == pytest.approx(power, abs=0.05)
+    # a label without a cluster is judged against the nearest class
+    np.testing.assert_allclose(test.distance(F[:5], p[:5], v[:5], ["a+b"] * 5),
+                               np.minimum(test.distance(F[:5], p[:5], v[:5], ["a"] * 5),
+                                          test.distance(F[:5], p[:5], v[:5], ["b"] * 5)),
+                               rtol=1e-12)
+    # threshold from out-of-fold distances at a stated false-alarm rate
+    assert test.set_threshold(d, 0.05) == pytest.approx(np.sqrt(chi2.ppf(0.95, 5)), rel=0.05)
+    assert np.mean(test.unknown(F, p, v, ["a"] * 3000)[0]) <= 0.05
+
+
+def test_cross_fitted_temperature_is_the_out_of_fold_nll_minimum(cross_fitted):
+    diag, cf = cross_fitted["neural"]
+    assert diag.temperature == cf.temperature and diag.novelty.threshold == cf.threshold
+    assert cf.n_folds == 5 and np.isfinite(cf.distance).all()
+    cols = np.array([cf.labels.index(t) for t in cf.truth])
+
+    def nll(T):
+        Q = temper(np.exp(cf.log_confidence), T)
+        return -np.mean(np.log(np.maximum(Q[np.arange(len(cols)), cols], 1e-300)))
+
+    # bounded scalar search to its default tolerance (~1e-5 in ln T): no better within 5 %
+    assert nll(cf.temperature) <= min(nll(cf.temperature * 1.05),
+                                      nll(cf.temperature / 1.05)) + 1e-12
+    # the threshold is the 95 % quantile of the out-of-fold distances
+    assert np.mean(cf.distance > cf.threshold) <= 0.05
+
+
+def test_cross_fitted_calibration_holds_on_another_seed_family(cross_fitted, family_c):
+    from railrig.diagnosis.protocol import score
+
+    for name, (diag, _) in cross_fitted.items():
+        s = score(diag, family_c, name, "family-c")
+        # 110 cases of new conditions drawn from the training ranges with other seeds.
+        # Measured while writing the test: neural top-1 0.97, ECE 0.107 (sd 0.022, the ECE a
+        # calibrated diagnoser shows on these bins by sampling alone 0.057); fuzzy top-1
+        # 0.84, ECE 0.109 (sd 0.029, null 0.072). A calibrated diagnoser's ECE exceeds
+        # null + 4 sd with a probability well below 1e-3; the temperature fitted on a
+        # 70 % sub-network (the former method) gave ECE 0.18-0.44 on such sets
+        assert s.ece <= s.ece_null + 4 * s.ece_sd
+        assert s.ece < 0.2
+        # no wrong answer is confident (measured largest 0.55 neural, 0.70 fuzzy)
+        assert s.max_wrong_confidence <= 0.99
+        # the distance test's threshold was set for 5 % false unknowns on new conditions;
+        # binomial sd on 110 cases 2.1 %: at most 5 % + 3 sd (measured 0)
+        assert s.unknown <= 0.05 + 3 * np.sqrt(0.05 * 0.95 / 110)
+
+
+def test_faults_outside_the_candidate_set_come_out_unknown(cross_fitted, novel_springs):
+    from railrig.diagnosis.protocol import score_novel
+
+    by = {name: score_novel(diag, novel_springs, name, "springs")
+          for name, (diag, _) in cross_fitted.items()}
+    assert all(s.n_cases == 12 for s in by.values())
+    # secondary spring faults (never in training) against the dampers' clusters: measured
+    # 12/12 unknown for the neural answers, 7/12 for the fuzzy ones (its pattern inference
+    # names the damper of the same corner, whose cluster lies nearer). Required: 9/12 and
+    # 4/12, three or more cases below what was measured
+    assert by["neural"].unknown >= 0.75 and by["fuzzy"].unknown >= 0.33
+    assert by["neural"].median_novelty > 1.0
+    diag = cross_fitted["neural"][0]
+    d = diag.diagnose_dataset(novel_springs.isel(case=[0]))[0]
+    assert d.unknown and "UNKNOWN" in d.table() and d.to_dict()["unknown"] is True
+
+
+def test_diagnosers_keep_calibration_and_novelty_test_on_file(cross_fitted, family_c,
+                                                               tmp_path):
+    for name, (diag, _) in cross_fitted.items():
+        path = tmp_path / ("n.pkl" if name == "neural" else "f.json")
+        diag.save(path)
+        back = D.load_diagnoser(path)
+        assert back.temperature == diag.temperature
+        a, b = diag.diagnose_dataset(family_c), back.diagnose_dataset(family_c)
+        assert [x.unknown for x in a] == [x.unknown for x in b]
+        # Ledoit-Wolf refitted from the stored residuals: same arithmetic, rounding only
+        np.testing.assert_allclose([x.novelty for x in a], [x.novelty for x in b],
+                                   rtol=1e-9)
+
+
+def test_cli_evaluate_with_novel_set(family_a, family_b, novel_springs, tmp_path, capsys):
+    a, b, n = tmp_path / "a.nc", tmp_path / "held.nc", tmp_path / "springs.nc"
+    D.save_dataset(family_a, a)
+    D.save_dataset(family_b, b)
+    D.save_dataset(novel_springs, n)
+    code = main(["evaluate", str(a), "--test", str(b), "--novel", str(n), "--diagnoser",
+                 "fuzzy", "--folds", "3"])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "novel set" in out and "springs" in out and "3 folds" in out
+    code = main(["evaluate", str(a), "--test", str(b), "--novel", str(n), "--diagnoser",
+                 "fuzzy", "--format", "json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert code == 0 and doc["novel"][0]["set_name"] == "springs"
+    assert 0 <= doc["scores"][0]["ece_sd"] < 1 and doc["n_folds"] == 5
+    assert main(["evaluate", str(a), "--test", str(b), "--false-alarm", "1.5"]) == 2
+    assert "--false-alarm must be in (0, 1)" in capsys.readouterr().err
+    assert main(["evaluate", str(a), "--test", str(b), "--novel", str(a)]) == 2
+    assert "no fault outside the candidate set" in capsys.readouterr().err

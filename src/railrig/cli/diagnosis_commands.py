@@ -119,11 +119,15 @@ def register(sub) -> None:
     p = sub.add_parser(
         "evaluate", help="train, calibrate and score the diagnosers on held-out datasets "
         "(top-1/top-3, severity error, double faults, calibration, confusion)",
-        description="Train both diagnosers on DATASET, fit the temperature of their "
-        "confidences on held-back operating conditions, retrain on all of DATASET and score "
-        "them on each held-out dataset (made with other seeds, scatter and severities). "
+        description="Train both diagnosers on DATASET and calibrate them by cross-fitting: "
+        "K folds by operating condition, each fold predicted by diagnosers trained on the "
+        "others; the temperature of the confidences and the threshold of the 'unknown' "
+        "distance test are fitted on those out-of-fold predictions and kept by the "
+        "diagnosers trained on all of DATASET. Score them on each held-out dataset (made "
+        "with other seeds, scatter and severities) and on sets of faults outside the "
+        "candidate set (--novel). "
         "Example: railrig evaluate train.nc --test dampers.nc --test springs.nc "
-        "--plot reliability.png")
+        "--novel lateral.nc --plot reliability.png")
     p.add_argument("dataset", metavar="DATASET", help="training dataset ('railrig dataset')")
     p.add_argument("--test", action="append", required=True, metavar="FILE",
                    help="held-out dataset (repeatable); named by its file name")
@@ -133,16 +137,25 @@ def register(sub) -> None:
                    "training set's data card)")
     p.add_argument("--set", dest="set_params", action="append", default=[],
                    metavar="PATH=VALUE", help="change a parameter of that model first")
-    p.add_argument("--seed", type=int, default=0, help="calibration split and network seed")
-    p.add_argument("--calibration", type=float, default=0.3, metavar="FRACTION",
-                   help="share of the training conditions held back to fit the temperature")
+    p.add_argument("--novel", action="append", default=[], metavar="FILE",
+                   help="held-out dataset of faults outside the candidate set (repeatable; "
+                   "same features): its share of answers called unknown is reported")
+    p.add_argument("--seed", type=int, default=0, help="fold and network seed")
+    p.add_argument("--folds", type=int, default=5, metavar="K",
+                   help="folds by operating condition for the cross-fitted calibration "
+                   "(default 5)")
+    p.add_argument("--false-alarm", type=float, default=0.05, metavar="RATE",
+                   help="stated share of in-set cases of new conditions that the distance "
+                   "test calls unknown (its threshold is that quantile of the out-of-fold "
+                   "distances; default 0.05)")
     p.add_argument("--members", type=int, default=5,
                    help="networks in the neural ensemble (default 5)")
     p.add_argument("--fuzzy-inference", choices=("pattern", "rules"), default="pattern",
                    help="fuzzy inference: 'pattern' (every smooth feature against each fault's "
                    "curve from the model; default) or 'rules' (a few terms per rule)")
-    p.add_argument("--unknown-below", type=float, default=0.3, metavar="CONFIDENCE",
-                   help="an answer whose best confidence is below this counts as unknown")
+    p.add_argument("--unknown-below", type=float, default=0.0, metavar="CONFIDENCE",
+                   help="an answer whose best confidence is below this also counts as "
+                   "unknown (default 0: only the distance test)")
     p.add_argument("--confusion", action="store_true", help="print the confusion matrices")
     p.add_argument("--format", choices=("table", "json"), default="table",
                    help="printed result (json: every score, reliability table and confusion "
@@ -434,8 +447,17 @@ def cmd_evaluate(args) -> int:
             raise InputError(f"held-out set '{path}' has other features than '{args.dataset}'"
                              " (same model, channels and feature options needed)")
         tests[Path(path).stem] = ds
-    if not 0 < args.calibration < 1:
-        raise InputError(f"--calibration must be in (0, 1), got {args.calibration}")
+    novel = {}
+    for path in args.novel:
+        ds = load_dataset(path)
+        if [str(v) for v in ds["feature"].values] != [str(v) for v in train["feature"].values]:
+            raise InputError(f"novel set '{path}' has other features than '{args.dataset}'"
+                             " (same model, channels and feature options needed)")
+        novel[Path(path).stem] = ds
+    if not 0 < args.false_alarm < 1:
+        raise InputError(f"--false-alarm must be in (0, 1), got {args.false_alarm}")
+    if args.folds < 2:
+        raise InputError(f"--folds must be at least 2, got {args.folds}")
     model = _training_model(args, train)
     trainers = {}
     if args.diagnoser in ("neural", "both"):
@@ -446,8 +468,9 @@ def cmd_evaluate(args) -> int:
             t, model)
     with one_thread(blas_only=False):
         result = run_protocol(train, tests, model, trainers=trainers,
-                              calibration_fraction=args.calibration, seed=args.seed,
-                              unknown_below=args.unknown_below)
+                              n_folds=args.folds, seed=args.seed,
+                              unknown_below=args.unknown_below,
+                              false_alarm=args.false_alarm, novel=novel)
     if args.format == "json":
         from ..io.jsonable import to_json
 

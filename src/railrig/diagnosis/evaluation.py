@@ -53,6 +53,12 @@ class Diagnosis:
 
     suspects: tuple[Suspect, ...]
     diagnoser: str
+    #: the feature vector is far from the training cases of the best suspect's class
+    #: (:class:`railrig.diagnosis.novelty.NoveltyTest`): "unknown / not in the candidate set"
+    unknown: bool = False
+    #: Mahalanobis distance to that class over the test's threshold (> 1: unknown); NaN when
+    #: the diagnoser has no novelty test
+    novelty: float = float("nan")
 
     @property
     def best(self) -> Suspect:
@@ -65,10 +71,15 @@ class Diagnosis:
         for i, s in enumerate(self.suspects[:n], start=1):
             sev = "-" if s.label == HEALTHY else f"{s.severity:.2f}"
             lines.append(f"  {i:4d}  {s.label:24s}  {s.confidence:10.2f}  {sev}")
+        if self.unknown:
+            lines.append(f"  UNKNOWN: the features are unlike the training cases of "
+                         f"'{self.best.label}' (distance {self.novelty:.2f} x the threshold): "
+                         "a fault outside the candidate set, or a condition not trained for")
         return "\n".join(lines)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"diagnoser": self.diagnoser,
+        return {"diagnoser": self.diagnoser, "unknown": bool(self.unknown),
+                "novelty": None if math.isnan(self.novelty) else float(self.novelty),
                 "suspects": [vars(s) for s in self.suspects]}
 
 
@@ -347,14 +358,29 @@ class RecordingDiagnoser:
 
     feature_names: list[str]
     feature_set: dict
+    #: distance test for answers outside the candidate set
+    #: (:class:`railrig.diagnosis.novelty.NoveltyTest`), set by
+    #: :func:`railrig.diagnosis.protocol.cross_fit`; None: every answer is "known"
+    novelty = None
 
     def diagnose_dataset(self, ds: xr.Dataset) -> list[Diagnosis]:
         """One diagnosis per case of a dataset with the same features."""
         if [str(v) for v in ds["feature"].values] != self.feature_names:
             raise InputError(f"the dataset's features differ from those the diagnoser was "
                              f"{self._built}")
-        return self._rank_many(ds["features"].values, ds["payload_kg"].values,
-                               ds["speed_m_s"].values)
+        return self._flagged(ds["features"].values, ds["payload_kg"].values,
+                             ds["speed_m_s"].values)
+
+    def _flagged(self, F, payload, speed) -> list[Diagnosis]:
+        """``_rank_many``, then the novelty test of each answer (if the diagnoser has one)."""
+        F = np.atleast_2d(np.asarray(F, float))
+        payload, speed = np.atleast_1d(payload), np.atleast_1d(speed)
+        diags = self._rank_many(F, payload, speed)
+        if self.novelty is None:
+            return diags
+        unknown, ratio = self.novelty.unknown(F, payload, speed, [d.best.label for d in diags])
+        return [Diagnosis(d.suspects, d.diagnoser, bool(u), float(r))
+                for d, u, r in zip(diags, unknown, ratio, strict=True)]
 
     def diagnose_recording(self, recording: xr.Dataset, *, payload_kg: float,
                            speed_m_s: float, nperseg: int | None = None) -> Diagnosis:
@@ -363,5 +389,9 @@ class RecordingDiagnoser:
 
         fs = FeatureSet.from_dict(self.feature_set)
         feats = features_from_recording(recording, fs, nperseg=nperseg)
-        return self.rank(feats.values, payload_kg, speed_m_s)
+        if len(feats.values) != len(self.feature_names):
+            raise InputError(f"expected {len(self.feature_names)} features, got "
+                             f"{len(feats.values)}")
+        return self._flagged(feats.values, np.array([float(payload_kg)]),
+                             np.array([float(speed_m_s)]))[0]
 

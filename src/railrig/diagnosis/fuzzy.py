@@ -386,7 +386,8 @@ class FuzzyDiagnoser(RecordingDiagnoser):
                 "sigma": self.sigma.tolist(), "rules": self.rules,
                 "reference": self.reference, "temperature": self.temperature,
                 "inference": self.inference, "smooth": [bool(v) for v in self.smooth],
-                "curves": None if self.curves is None else self.curves.tolist()}
+                "curves": None if self.curves is None else self.curves.tolist(),
+                "novelty": None if self.novelty is None else self.novelty.to_dict()}
 
     @classmethod
     def from_dict(cls, doc: dict[str, Any]) -> FuzzyDiagnoser:
@@ -402,6 +403,10 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         out.sigma = np.asarray(doc["sigma"], float)
         out.rules = list(doc["rules"])
         out.reference = dict(doc.get("reference", {}))
+        if doc.get("novelty") is not None:
+            from .novelty import NoveltyTest
+
+            out.novelty = NoveltyTest.from_dict(doc["novelty"])
         return out
 
     def save(self, path: str | Path) -> None:

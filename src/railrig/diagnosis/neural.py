@@ -230,7 +230,8 @@ class NeuralDiagnoser(RecordingDiagnoser):
                "n_members": self.n_members, "temperature": self.temperature,
                "regressors": self.regressors, "baseline": self.baseline,
                "feature_names": self.feature_names,
-               "feature_set": self.feature_set, "labels": self.labels}
+               "feature_set": self.feature_set, "labels": self.labels,
+               "novelty": None if self.novelty is None else self.novelty.to_dict()}
         atomic_write_bytes(path, pickle.dumps(doc, protocol=pickle.HIGHEST_PROTOCOL))
 
     @classmethod
@@ -261,4 +262,8 @@ class NeuralDiagnoser(RecordingDiagnoser):
         out.baseline = doc["baseline"]
         out.feature_names, out.feature_set = doc["feature_names"], doc["feature_set"]
         out.labels = doc["labels"]
+        if doc.get("novelty") is not None:
+            from .novelty import NoveltyTest
+
+            out.novelty = NoveltyTest.from_dict(doc["novelty"])
         return out

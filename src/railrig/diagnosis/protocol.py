@@ -8,19 +8,26 @@ The protocol
    damper drift, sensor gain errors), other severities than the training range, and double
    faults not seen in training.  Held-out sets are passed in, never split from the training
    set.
-2. **Calibration.**  The operating-condition groups of the training set are split
-   (:func:`railrig.diagnosis.split_by_condition`); the diagnosers are trained on one part and
-   the temperature ``T`` of their confidences (:func:`railrig.diagnosis.evaluation.temper`) is
-   fitted on the other by minimising the negative log-likelihood of the true labels
-   (:func:`calibrate`, Guo et al., ICML 2017, §4.2).  Then they are trained again on the
-   whole training set and keep ``T``.
+2. **Calibration by cross-fitting** (:func:`cross_fit`).  The operating-condition groups of
+   the training set are split into ``K`` folds (:func:`condition_folds`); for each fold the
+   same trainer is run on the other folds and predicts the fold's cases.  The temperature
+   ``T`` of the confidences (:func:`railrig.diagnosis.evaluation.temper`) is fitted on all
+   these out-of-fold predictions by minimising the negative log-likelihood of the true
+   labels (:func:`fit_temperature`, Guo et al., ICML 2017, §4.2); for an ensemble these are
+   its averaged probabilities.  The diagnoser trained on the whole set keeps ``T``.  The
+   same folds set the threshold of the "unknown" distance test
+   (:class:`~railrig.diagnosis.novelty.NoveltyTest`): the ``1 − α`` quantile of the
+   out-of-fold distances to the class each fold's diagnoser named, ``α`` the stated
+   false-alarm rate.
 3. **Scores** per held-out set (:func:`score`): top-1 and top-3 location accuracy of single
    faults, severity error (mean absolute lost fraction over the located faults), top-2
    location of double faults (the first two suspects name both elements), the confusion
    matrix, the expected calibration error with its reliability table (10 equal-width
    confidence bins; ECE = ``Σ_b (n_b/N) |acc_b − conf_b|``, M. P. Naeini, G. Cooper,
-   M. Hauskrecht, AAAI 2015, eq. 1), the largest confidence given to a wrong answer, and the
-   fraction of answers ``unknown`` (best confidence below ``unknown_below``).
+   M. Hauskrecht, AAAI 2015, eq. 1) and its binomial uncertainty (:func:`ece_sampling`),
+   the largest confidence given to a wrong answer, and the fraction of answers ``unknown``
+   (the distance test, or best confidence below ``unknown_below``).  Sets of faults
+   outside the candidate set are scored by the share called unknown (:func:`score_novel`).
 4. **Indistinguishable faults** (:func:`distinguishability`): from the model, each
    candidate's feature shift at half its value, in units of the healthy scatter σ
    (``s_e = Δx/σ``, the fuzzy diagnoser's sensitivities).  A candidate with ``‖s_e‖ < 3`` is
@@ -41,13 +48,15 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from ..errors import ModelError
+from ..errors import InputError, ModelError
 from .evaluation import Diagnosis, faulty_elements
 from .faults import HEALTHY
+from .novelty import FALSE_ALARM, NoveltyTest
 
-__all__ = ["calibrate", "expected_calibration_error", "distinguishability", "score",
-           "HeldOutScore", "run_protocol", "ProtocolResult", "plot_reliability",
-           "DISTINGUISH_SIGMAS"]
+__all__ = ["calibrate", "fit_temperature", "cross_fit", "CrossFit", "condition_folds",
+           "expected_calibration_error", "ece_sampling", "distinguishability", "score",
+           "score_novel", "HeldOutScore", "NovelScore", "run_protocol", "ProtocolResult",
+           "plot_reliability", "DISTINGUISH_SIGMAS"]
 
 DISTINGUISH_SIGMAS = 3.0  # pattern distance (in σ) below which two faults look alike
 
@@ -59,28 +68,119 @@ def _softmax(logit: np.ndarray, temperature: float) -> np.ndarray:
     return q / q.sum(axis=1, keepdims=True)
 
 
+def fit_temperature(log_confidence: np.ndarray, truth_column: np.ndarray) -> float:
+    """The temperature ``T`` minimising the mean negative log-likelihood of the true labels,
+    ``−mean ln softmax(L / T)[truth]`` (Guo et al., ICML 2017, §4.2), over
+    ``0.05 ≤ T ≤ 10⁴`` (bounded scalar search on ``ln T``)."""
+    from scipy.optimize import minimize_scalar
+
+    L = np.asarray(log_confidence, float)
+    cols = np.asarray(truth_column, int)
+    if L.shape[0] == 0:
+        raise ModelError("no prediction to fit a temperature on")
+    rows = np.arange(len(cols))
+
+    def nll(log_t: float) -> float:
+        Q = _softmax(L, math.exp(log_t))
+        return float(-np.mean(np.log(np.maximum(Q[rows, cols], 1e-300))))
+
+    best = minimize_scalar(nll, bounds=(math.log(0.05), math.log(1e4)), method="bounded")
+    return float(math.exp(best.x))
+
+
 def calibrate(diagnoser, ds: xr.Dataset) -> float:
     """Fit the temperature of ``diagnoser``'s confidences on ``ds`` (a calibration set of
     conditions it was not trained on) by minimising the negative log-likelihood of the true
     labels; sets ``diagnoser.temperature`` and returns it.  Cases whose label the diagnoser
-    does not know are left out."""
-    from scipy.optimize import minimize_scalar
-
+    does not know are left out.  :func:`cross_fit` is the protocol's calibration: this one
+    holds for the very diagnoser it is fitted on, not for one retrained on more data."""
     L, labels = diagnoser.log_confidences(ds)
     truth = [str(v) for v in ds["label"].values]
     rows = [k for k, t in enumerate(truth) if t in labels]
     if not rows:
         raise ModelError("calibration set has no case with a label the diagnoser knows")
     cols = np.array([labels.index(truth[k]) for k in rows])
-    L = L[rows]
-
-    def nll(log_t: float) -> float:
-        Q = _softmax(L, math.exp(log_t))
-        return float(-np.mean(np.log(np.maximum(Q[np.arange(len(rows)), cols], 1e-300))))
-
-    best = minimize_scalar(nll, bounds=(math.log(0.05), math.log(1e4)), method="bounded")
-    diagnoser.temperature = float(math.exp(best.x))
+    diagnoser.temperature = fit_temperature(L[rows], cols)
     return diagnoser.temperature
+
+
+LOG_ZERO = math.log(1e-300)  # log confidence of a class a fold's diagnoser never saw
+
+
+def condition_folds(ds: xr.Dataset, n_folds: int, seed: int = 0) -> list[np.ndarray]:
+    """Case indices of ``n_folds`` folds by operating-condition group (each group in one fold,
+    groups shuffled by ``seed``, fold sizes differing by at most one group)."""
+    groups = np.unique(ds["group"].values)
+    if not 2 <= n_folds <= len(groups):
+        raise InputError(f"cross-fitting needs 2 <= folds <= {len(groups)} (the operating "
+                         f"conditions of the training set), got {n_folds}")
+    order = np.random.default_rng([int(seed), 17]).permutation(groups)
+    return [np.flatnonzero(np.isin(ds["group"].values, g))
+            for g in np.array_split(order, n_folds)]
+
+
+@dataclass(frozen=True)
+class CrossFit:
+    """Out-of-fold predictions of one diagnoser type (see :func:`cross_fit`).
+
+    ``log_confidence`` (cases × ``labels``, untempered), ``truth`` and ``distance`` (the
+    out-of-fold novelty distance to the class the fold's diagnoser named) are in the training
+    set's case order."""
+
+    labels: tuple[str, ...]
+    log_confidence: np.ndarray
+    truth: tuple[str, ...]
+    distance: np.ndarray
+    temperature: float
+    threshold: float
+    n_folds: int
+
+
+def cross_fit(trainer: Callable[[xr.Dataset], Any], train: xr.Dataset, *, n_folds: int = 5,
+              seed: int = 0, false_alarm: float = FALSE_ALARM) -> tuple[Any, CrossFit]:
+    """Train the diagnoser on all of ``train`` and calibrate it on out-of-fold predictions
+    of the same trainer.
+
+    The operating-condition groups are split into ``n_folds`` folds
+    (:func:`condition_folds`); for each fold, ``trainer`` is run on the other folds and the
+    result predicts the fold's cases (untempered log confidences; for an ensemble the log of
+    its averaged probabilities), and a :class:`~railrig.diagnosis.novelty.NoveltyTest` fitted
+    on the other folds gives each case's distance to the class that diagnoser named.  The
+    temperature is then fitted on all out-of-fold predictions (:func:`fit_temperature`), the
+    novelty threshold is the ``1 − false_alarm`` quantile of the out-of-fold distances, and
+    the diagnoser trained on the whole set keeps both (``temperature``, ``novelty``).
+
+    Returns
+    -------
+    (diagnoser, CrossFit)
+    """
+    folds = condition_folds(train, n_folds, seed)
+    final = trainer(train)
+    F = train["features"].values
+    p, v = train["payload_kg"].values, train["speed_m_s"].values
+    truth = [str(x) for x in train["label"].values]
+    _, labels = final.log_confidences(train.isel(case=slice(0, 1)))
+    col = {lb: i for i, lb in enumerate(labels)}
+    L = np.full((len(truth), len(labels)), LOG_ZERO)
+    dist = np.full(len(truth), np.nan)
+    for held in folds:
+        rest = np.setdiff1d(np.arange(len(truth)), held)
+        sub = trainer(train.isel(case=rest))
+        Lk, lab_k = sub.log_confidences(train.isel(case=held))
+        for j, lb in enumerate(lab_k):
+            if lb in col:
+                L[held, col[lb]] = np.maximum(Lk[:, j], LOG_ZERO)
+        named = [lab_k[j] for j in np.argmax(Lk, axis=1)]
+        test = NoveltyTest().fit(F[rest], p[rest], v[rest], [truth[k] for k in rest])
+        dist[held] = test.distance(F[held], p[held], v[held], named)
+    rows = np.array([k for k, t in enumerate(truth) if t in col])
+    temperature = fit_temperature(L[rows], np.array([col[truth[k]] for k in rows]))
+    final.temperature = temperature
+    novelty = NoveltyTest().fit(F, p, v, truth)
+    threshold = novelty.set_threshold(dist, false_alarm)
+    final.novelty = novelty
+    return final, CrossFit(tuple(labels), L, tuple(truth), dist, temperature, threshold,
+                           len(folds))
 
 
 def expected_calibration_error(confidence: np.ndarray, correct: np.ndarray, n_bins: int = 10
@@ -109,6 +209,38 @@ def expected_calibration_error(confidence: np.ndarray, correct: np.ndarray, n_bi
                         "count": ("bin", count), "confidence": ("bin", conf),
                         "accuracy": ("bin", acc)}, coords={"bin": np.arange(n_bins)})
     return ece, table
+
+
+def ece_sampling(table: xr.Dataset) -> tuple[float, float]:
+    """Binomial uncertainty of an ECE from its reliability table.
+
+    Returns
+    -------
+    (sd, null)
+        ``sd``: standard deviation of the ECE estimate, delta method on the bins' binomial
+        accuracies, ``sd² = Σ_b (n_b/N)² p_b (1 − p_b) / n_b`` with ``p_b = (k_b + 1) /
+        (n_b + 2)`` (``k_b`` correct of ``n_b``; the add-one estimate keeps a bin with all
+        answers right or all wrong from claiming no spread).  ``null``: the ECE a perfectly
+        calibrated diagnoser would show on the same bins by sampling alone,
+        ``Σ_b (n_b/N) E|K_b/n_b − c_b|`` with ``K_b ~ Binomial(n_b, c_b)``, ``c_b`` the bin's
+        mean confidence (exact sum over ``K_b``): an ECE near ``null`` is as small as the set
+        size can show.
+    """
+    from scipy.stats import binom
+
+    n = np.asarray(table["count"].values, int)
+    N = max(int(n.sum()), 1)
+    var, null = 0.0, 0.0
+    for n_b, a_b, c_b in zip(n, table["accuracy"].values, table["confidence"].values,
+                             strict=True):
+        if n_b == 0:
+            continue
+        k_b = round(float(a_b) * n_b)
+        p_b = (k_b + 1.0) / (n_b + 2.0)
+        var += (n_b / N) ** 2 * p_b * (1 - p_b) / n_b
+        k = np.arange(n_b + 1)
+        null += n_b / N * float(np.sum(binom.pmf(k, n_b, c_b) * np.abs(k / n_b - c_b)))
+    return math.sqrt(var), null
 
 
 def distinguishability(fuzzy, *, threshold: float = DISTINGUISH_SIGMAS) -> dict[str, Any]:
@@ -173,19 +305,72 @@ class HeldOutScore:
     unknown: float
     confusion: xr.DataArray
     temperature: float
+    ece_sd: float = float("nan")
+    ece_null: float = float("nan")
+    unknown_wrong: float = float("nan")
 
     def line(self) -> str:
         dbl = (f"{self.double_top2:6.3f} ({self.n_double})" if self.n_double else
                f"{'-':>6s}     ")
         return (f"{self.set_name:18s} {self.name:7s} {self.n_single:5d} {self.top1:6.3f} "
                 f"{self.top3:6.3f} {self.top1_distinguishable:6.3f} {self.indistinguishable:4d}"
-                f"  {dbl:12s} {self.severity_mae:6.3f} {self.ece:6.3f} "
-                f"{self.max_wrong_confidence:6.2f} {self.unknown:6.3f} {self.temperature:6.2f}")
+                f"  {dbl:12s} {self.severity_mae:6.3f} {self.ece:6.3f} {self.ece_sd:5.3f} "
+                f"{self.ece_null:5.3f} {self.max_wrong_confidence:6.2f} {self.unknown:6.3f} "
+                f"{self.unknown_wrong:6.3f} {self.temperature:6.2f}")
 
 
 HEADER = (f"{'held-out set':18s} {'diag.':7s} {'cases':>5s} {'top-1':>6s} {'top-3':>6s} "
           f"{'top-1*':>6s} {'ind.':>4s}  {'double top-2':12s} {'sevMAE':>6s} {'ECE':>6s} "
-          f"{'maxwr':>6s} {'unkn.':>6s} {'T':>6s}")
+          f"{'+-':>5s} {'null':>5s} {'maxwr':>6s} {'unkn.':>6s} {'unkwr':>6s} {'T':>6s}")
+
+
+@dataclass(frozen=True)
+class NovelScore:
+    """One diagnoser on a set of faults outside its candidate set: every answer naming a
+    candidate (or ``healthy``) is wrong, ``unknown`` is the right one.
+
+    ``unknown`` is the share of the faulty cases called unknown, ``called_healthy`` the share
+    answered ``healthy`` and not unknown (a fault the features barely see),
+    ``max_confidence`` the largest confidence of an answer not called unknown (0 if none).
+    """
+
+    name: str
+    set_name: str
+    n_cases: int
+    unknown: float
+    called_healthy: float
+    max_confidence: float
+    median_novelty: float
+
+    def line(self) -> str:
+        return (f"{self.set_name:18s} {self.name:7s} {self.n_cases:5d} {self.unknown:8.3f} "
+                f"{self.called_healthy:8.3f} {self.max_confidence:8.2f} "
+                f"{self.median_novelty:8.2f}")
+
+
+NOVEL_HEADER = (f"{'novel set':18s} {'diag.':7s} {'cases':>5s} {'unknown':>8s} "
+                f"{'healthy':>8s} {'maxconf':>8s} {'d/d* med':>8s}")
+
+
+def score_novel(diagnoser, ds: xr.Dataset, name: str, set_name: str, *,
+                unknown_below: float = 0.0) -> NovelScore:
+    """Score one diagnoser on faults outside its candidate set (see :class:`NovelScore`);
+    the set's healthy cases and cases of a label the diagnoser knows are left out."""
+    truth = [str(v) for v in ds["label"].values]
+    known = set(getattr(diagnoser, "labels", []))
+    rows = [k for k, t in enumerate(truth) if t != HEALTHY and t not in known]
+    if not rows:
+        raise InputError(f"novel set '{set_name}' has no fault outside the candidate set "
+                         f"({', '.join(sorted(known))})")
+    diags = diagnoser.diagnose_dataset(ds.isel(case=rows))
+    unk = np.array([d.unknown or d.best.confidence < unknown_below for d in diags], bool)
+    healthy = np.array([d.best.label == HEALTHY for d in diags], bool)
+    conf = np.array([d.best.confidence for d in diags])
+    ratio = np.array([d.novelty for d in diags])
+    return NovelScore(name, set_name, len(rows), float(unk.mean()),
+                      float((healthy & ~unk).mean()),
+                      float(conf[~unk].max()) if (~unk).any() else 0.0,
+                      float(np.median(ratio)) if np.isfinite(ratio).all() else float("nan"))
 
 
 def _in_group(pred: str, truth: str, groups: Mapping[str, frozenset[str]]) -> bool:
@@ -207,7 +392,10 @@ def score(diagnoser, ds: xr.Dataset, name: str, set_name: str, *,
                     bool)
     ind = np.array([_in_group(best[k].label, truth[k], groups) for k in single], bool)
     conf = np.array([best[k].confidence for k in single])
+    unk = np.array([diags[k].unknown or best[k].confidence < unknown_below for k in single],
+                   bool)
     ece, table = expected_calibration_error(conf, hit1)
+    ece_sd, ece_null = ece_sampling(table)
     wrong = conf[~hit1]
     sev = [abs(best[k].severity - float(ds["severity"].values[k])) for k in single
            if truth[k] != HEALTHY and best[k].label == truth[k]]
@@ -233,11 +421,13 @@ def score(diagnoser, ds: xr.Dataset, name: str, set_name: str, *,
         double_top2=float(np.mean(dbl)) if dbl else float("nan"),
         severity_mae=float(np.mean(sev)) if sev else float("nan"), ece=ece,
         reliability=table, max_wrong_confidence=float(wrong.max()) if wrong.size else 0.0,
-        unknown=float(np.mean(conf < unknown_below)) if single else float("nan"),
+        unknown=float(np.mean(unk)) if single else float("nan"),
         confusion=xr.DataArray(C, dims=("true", "predicted"),
                                coords={"true": labels, "predicted": labels},
                                attrs={"units": "cases"}),
-        temperature=float(getattr(diagnoser, "temperature", 1.0)))
+        temperature=float(getattr(diagnoser, "temperature", 1.0)), ece_sd=ece_sd,
+        ece_null=ece_null,
+        unknown_wrong=float(unk[~hit1].mean()) if (~hit1).any() else float("nan"))
 
 
 @dataclass(frozen=True)
@@ -250,16 +440,33 @@ class ProtocolResult:
     n_train: int
     n_calibration: int
     diagnosers: Mapping[str, Any] = field(default_factory=dict)
+    novel: tuple[NovelScore, ...] = ()
+    n_folds: int = 0
+    false_alarm: float = float("nan")
+    thresholds: Mapping[str, float] = field(default_factory=dict)
 
     def table(self, confusion: bool = False) -> str:
-        lines = [f"trained on {self.n_train} cases, temperature fitted on {self.n_calibration} "
-                 "held-back cases of other operating conditions, then retrained on all",
+        lines = [f"trained on {self.n_train} cases; temperature and unknown threshold fitted "
+                 f"on the {self.n_calibration} out-of-fold predictions of {self.n_folds} "
+                 "folds by operating condition (cross-fitting), kept by the diagnosers "
+                 f"trained on all; stated false-unknown rate {self.false_alarm:g}",
                  HEADER]
         lines += [s.line() for s in self.scores]
         lines.append("top-1*: top-1 over the answers that did not name a fault the sensors "
-                     "cannot tell from the true one; ind.: such answers; maxwr: largest "
-                     "confidence of a wrong answer; unkn.: answers below the unknown "
-                     "threshold; T: calibration temperature")
+                     "cannot tell from the true one; ind.: such answers; ECE +-: its binomial "
+                     "standard deviation; null: the ECE a calibrated diagnoser shows on these "
+                     "bins by sampling alone; maxwr: largest confidence of a wrong answer; "
+                     "unkn.: answers called unknown (false unknowns: these are in-set "
+                     "cases); unkwr: share of the wrong answers called unknown; T: "
+                     "calibration temperature")
+        if self.novel:
+            lines.append(NOVEL_HEADER)
+            lines += [s.line() for s in self.novel]
+            lines.append("novel sets: faults outside the candidate set; unknown: share "
+                         "called unknown (the right answer); healthy: share answered healthy "
+                         "and not unknown; maxconf: largest confidence of an answer not "
+                         "called unknown; d/d* med: median distance to the named class over "
+                         "the threshold")
         same = sorted({tuple(sorted(g)) for lb, g in self.groups.items() if len(g) > 1})
         if same:
             lines.append("groups the model says the features cannot tell apart (pattern "
@@ -284,7 +491,8 @@ class ProtocolResult:
             d = {k: getattr(s, k) for k in ("name", "set_name", "n_single", "top1", "top3",
                                             "top1_distinguishable", "indistinguishable",
                                             "n_double", "double_top2", "severity_mae", "ece",
-                                            "max_wrong_confidence", "unknown", "temperature")}
+                                            "max_wrong_confidence", "unknown", "temperature",
+                                            "ece_sd", "ece_null", "unknown_wrong")}
             d["reliability"] = {k: s.reliability[k].values.tolist()
                                 for k in s.reliability.data_vars}
             d["confusion"] = {"labels": [str(v) for v in s.confusion["true"].values],
@@ -294,15 +502,22 @@ class ProtocolResult:
                 "groups": sorted({tuple(sorted(g)) for g in self.groups.values()
                                   if len(g) > 1}),
                 "n_train": self.n_train, "n_calibration": self.n_calibration,
+                "n_folds": self.n_folds, "false_alarm": self.false_alarm,
+                "thresholds": {k: float(v) for k, v in self.thresholds.items()},
+                "novel": [{k: getattr(s, k) for k in ("name", "set_name", "n_cases",
+                                                      "unknown", "called_healthy",
+                                                      "max_confidence", "median_novelty")}
+                          for s in self.novel],
                 "units": {"severity_mae": "lost fraction (1)", "ece": "1",
                           "confidence": "1"}}
 
 
 def run_protocol(train: xr.Dataset, heldout: Mapping[str, xr.Dataset], model, *,
                  trainers: Mapping[str, Callable[[xr.Dataset], Any]] | None = None,
-                 calibration_fraction: float = 0.3, seed: int = 0,
-                 unknown_below: float = 0.0) -> ProtocolResult:
-    """Train, calibrate and score (see the module docstring).
+                 n_folds: int = 5, seed: int = 0, unknown_below: float = 0.0,
+                 false_alarm: float = FALSE_ALARM,
+                 novel: Mapping[str, xr.Dataset] | None = None) -> ProtocolResult:
+    """Train, calibrate by cross-fitting and score (see the module docstring).
 
     Parameters
     ----------
@@ -315,30 +530,38 @@ def run_protocol(train: xr.Dataset, heldout: Mapping[str, xr.Dataset], model, *,
     trainers : mapping of name to callable, optional
         ``trainer(train_set) -> diagnoser``; default a neural ensemble of five networks and
         the fuzzy rule base.
-    calibration_fraction : float
-        Share of the training conditions held back to fit the temperature.
+    n_folds : int
+        Folds by operating condition of the cross-fitting (:func:`cross_fit`).
     seed : int
-        Seed of that split and of the networks.
+        Seed of the folds and of the networks.
     unknown_below : float
-        Best confidence below which an answer counts as ``unknown``.
+        Best confidence below which an answer also counts as ``unknown`` (0: only the
+        distance test decides).
+    false_alarm : float
+        Stated share of in-set cases of new conditions the distance test calls unknown.
+    novel : mapping of name to dataset, optional
+        Sets of faults outside the candidate set (:func:`score_novel`).
     """
-    from .dataset import split_by_condition
     from .fuzzy import FuzzyDiagnoser
     from .neural import NeuralDiagnoser
 
     if not heldout:
         raise ModelError("run_protocol: give at least one held-out set")
+    known = {str(v) for v in train["label"].values}
+    for set_name, ds in (novel or {}).items():
+        if all(str(v) == HEALTHY or str(v) in known for v in ds["label"].values):
+            raise InputError(f"novel set '{set_name}' has no fault outside the candidate "
+                             f"set ({', '.join(sorted(known))})")
     if trainers is None:
         trainers = {"neural": lambda t: NeuralDiagnoser(seed=seed, n_members=5).fit(t),
                     "fuzzy": lambda t: FuzzyDiagnoser(inference="pattern").fit(t, model)}
-    parts = split_by_condition(train, (1 - calibration_fraction, 0.0, calibration_fraction),
-                               seed=seed)
-    fitted = {}
+    fitted, thresholds, n_folds_used = {}, {}, 0
     for name, trainer in trainers.items():
-        temperature = calibrate(trainer(parts["train"]), parts["test"])
-        diag = trainer(train)
-        diag.temperature = temperature
+        diag, cf = cross_fit(trainer, train, n_folds=n_folds, seed=seed,
+                             false_alarm=false_alarm)
         fitted[name] = diag
+        thresholds[name] = cf.threshold
+        n_folds_used = cf.n_folds
     fz = fitted.get("fuzzy") or FuzzyDiagnoser().fit(train, model)
     dist = distinguishability(fz)
     scores = []
@@ -346,9 +569,13 @@ def run_protocol(train: xr.Dataset, heldout: Mapping[str, xr.Dataset], model, *,
         for name, diag in fitted.items():
             scores.append(score(diag, ds, name, set_name, groups=dist["groups"],
                                 unknown_below=unknown_below))
+    novel_scores = tuple(score_novel(diag, ds, name, set_name, unknown_below=unknown_below)
+                         for set_name, ds in (novel or {}).items()
+                         for name, diag in fitted.items())
     return ProtocolResult(tuple(scores), dist["groups"], tuple(dist["undetectable"]),
-                          int(train.sizes["case"]), int(parts["test"].sizes["case"]),
-                          fitted)
+                          int(train.sizes["case"]), int(train.sizes["case"]), fitted,
+                          novel=novel_scores, n_folds=n_folds_used,
+                          false_alarm=float(false_alarm), thresholds=thresholds)
 
 
 def plot_reliability(scores: Sequence[HeldOutScore], path):
