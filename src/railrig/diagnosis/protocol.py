@@ -579,8 +579,11 @@ def run_protocol(train: xr.Dataset, heldout: Mapping[str, xr.Dataset], model, *,
 
 
 def plot_reliability(scores: Sequence[HeldOutScore], path):
-    """Reliability diagrams (accuracy against confidence per bin, with the bin counts), one
-    panel per diagnoser and held-out set; written atomically.  Returns the figure."""
+    """Reliability diagrams (accuracy against confidence per bin, with the bin counts and the
+    binomial standard deviation of each bin's accuracy as error bars), one panel per
+    diagnoser and held-out set, titled with the ECE, its standard deviation and the ECE of a
+    calibrated diagnoser on the same bins (:func:`ece_sampling`); written atomically.
+    Returns the figure."""
     from ..plotting import plt, save_figure
 
     scores = list(scores)
@@ -593,6 +596,13 @@ def plot_reliability(scores: Sequence[HeldOutScore], path):
         mid = 0.5 * (t["lower"].values + t["upper"].values)
         ax.bar(mid, np.nan_to_num(t["accuracy"].values), width=0.09, color="tab:blue",
                alpha=0.7, label="accuracy")
+        n_b = t["count"].values
+        acc = t["accuracy"].values
+        with np.errstate(invalid="ignore", divide="ignore"):
+            p_b = (np.round(np.nan_to_num(acc) * n_b) + 1.0) / (n_b + 2.0)
+            err = np.where(n_b > 0, np.sqrt(p_b * (1 - p_b) / np.maximum(n_b, 1)), np.nan)
+        ax.errorbar(mid, acc, yerr=err, fmt="none", ecolor="k", elinewidth=0.8, capsize=2,
+                    label="binomial sd")
         ax.plot([0, 1], [0, 1], "k--", lw=0.8, label="perfect calibration")
         for x, n in zip(mid, t["count"].values, strict=True):
             if n:
@@ -601,8 +611,8 @@ def plot_reliability(scores: Sequence[HeldOutScore], path):
         ax.set_ylim(0, 1)
         ax.set_xlabel("confidence")
         ax.set_ylabel("accuracy")
-        ax.set_title(f"{s.name}, {s.set_name}\nECE {s.ece:.3f}, T {s.temperature:.2f}",
-                     fontsize=8)
+        ax.set_title(f"{s.name}, {s.set_name}\nECE {s.ece:.3f} ± {s.ece_sd:.3f} (calibrated: "
+                     f"{s.ece_null:.3f}), T {s.temperature:.2f}", fontsize=8)
     axes[0][0].legend(fontsize=6, loc="upper left")
     fig.tight_layout()
     save_figure(fig, path)
