@@ -355,3 +355,14 @@ def test_cli_evaluate_with_novel_set(family_a, family_b, novel_springs, tmp_path
     assert "--false-alarm must be in (0, 1)" in capsys.readouterr().err
     assert main(["evaluate", str(a), "--test", str(b), "--novel", str(a)]) == 2
     assert "no fault outside the candidate set" in capsys.readouterr().err
+
+
+def test_cross_fit_names_the_fold_a_trainer_fails_on(coach, family_a):
+    from railrig.diagnosis.protocol import cross_fit
+
+    # 3 conditions x 3 healthy cases: 9 for the final fuzzy diagnoser (8 needed), 6 for a
+    # fold trained without one condition
+    small = family_a.isel(case=np.flatnonzero(np.isin(family_a["group"].values, [0, 1, 2])))
+    with pytest.raises(InputError, match=r"cross-fitting, fold 1 of 3 \(trained without 1 of "
+                       r"the operating conditions\): the fuzzy diagnoser needs at least 8"):
+        cross_fit(lambda t: D.FuzzyDiagnoser().fit(t, coach), small, n_folds=3)

@@ -163,9 +163,15 @@ def cross_fit(trainer: Callable[[xr.Dataset], Any], train: xr.Dataset, *, n_fold
     col = {lb: i for i, lb in enumerate(labels)}
     L = np.full((len(truth), len(labels)), LOG_ZERO)
     dist = np.full(len(truth), np.nan)
-    for held in folds:
+    for k, held in enumerate(folds, start=1):
         rest = np.setdiff1d(np.arange(len(truth)), held)
-        sub = trainer(train.isel(case=rest))
+        try:
+            sub = trainer(train.isel(case=rest))
+        except InputError as err:
+            n_out = len(np.unique(train["group"].values[held]))
+            raise InputError(f"cross-fitting, fold {k} of {len(folds)} (trained without "
+                             f"{n_out} of the operating conditions): {err}; give fewer folds "
+                             "or a larger training set") from err
         Lk, lab_k = sub.log_confidences(train.isel(case=held))
         for j, lb in enumerate(lab_k):
             if lb in col:
