@@ -292,7 +292,11 @@ class HeldOutScore:
 
     Accuracies are fractions of the single-fault (and healthy) cases; ``indistinguishable``
     counts the answers that named another member of the truth's group (not counted correct,
-    not counted as a miss in ``top1_distinguishable``).
+    not counted as a miss in ``top1_distinguishable``).  ``unknown`` is the share of those
+    cases called unknown (on an in-set set: false unknowns), ``unknown_wrong`` the share of
+    the wrong answers called unknown; ``ece_sd`` and ``ece_null`` are the ECE's binomial
+    standard deviation and the ECE a calibrated diagnoser shows on the same bins
+    (:func:`ece_sampling`).  All dimensionless.
     """
 
     name: str
