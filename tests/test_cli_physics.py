@@ -146,7 +146,7 @@ def test_undamped_mode_table_has_no_negative_zero(capsys):
 
 def test_stochastic_peak_is_attributed_by_contribution_to_the_psd():
     from railrig.report import build_report
-    from railrig.report.runs import mode_contributions
+    from railrig.report.sections.stochastic import mode_contributions
     from railrig.vehicle.track import track_psd_temporal
 
     model = railrig.load_model("coach-on-stand")

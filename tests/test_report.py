@@ -414,7 +414,7 @@ def test_report_shows_the_measure_and_verdict_of_railrig_structure():
 
 def test_comfort_section_only_when_requested_and_equal_to_running():
     running = pytest.importorskip("railrig.vehicle.running")
-    from railrig.report.sections import COMFORT_SPEED, comfort_class
+    from railrig.report.sections.comfort import COMFORT_SPEED, comfort_class
 
     model = railrig.load_model("coach-on-stand")
     assert "comfort" not in [s.name for s in build_report(model, analyses=["modes"]).sections]
@@ -428,7 +428,7 @@ def test_comfort_section_only_when_requested_and_equal_to_running():
 
 
 def test_comfort_class_follows_the_en12299_scale():
-    from railrig.report.sections import comfort_class
+    from railrig.report.sections.comfort import comfort_class
 
     # EN 12299:2009 N_MV classes: <1.5, 1.5-2.5, 2.5-3.5, 3.5-4.5, >=4.5
     assert [comfort_class(v) for v in (0.3, 1.4999, 1.5, 2.5, 3.5, 4.4999, 4.5, 9.0)] == [
@@ -506,7 +506,7 @@ def test_stochastic_section_equals_output_psd_of_the_delayed_track(running_repor
 
 
 def test_stochastic_section_html_shows_the_rms_table(running_report):
-    from railrig.report.sections import fmt
+    from railrig.report.html import fmt
 
     html = running_report.to_html()
     p = _parse(html)
@@ -558,7 +558,7 @@ def test_identification_from_a_recording_equals_modalid(ident_report, coach_on_s
                                                         tmp_path):
     from railrig.identification.modalid import compare_modes, identify_modes
     from railrig.identification.spectral import estimate, read_recording, write_recording
-    from railrig.report.runs import identification_plan, simulated_recording
+    from railrig.report.sections.identification import identification_plan, simulated_recording
 
     ctx = ident_report.context
     rec = simulated_recording(ctx, identification_plan(ctx))

@@ -109,7 +109,7 @@ def cmd_report(args) -> int:
         lines += ["", f"modes of '{model.name}' ({model.n_dofs} DOF, "
                   f"{report.context.system.n_states} states)", "", modal.table()]
     if "controllability" in names:
-        from ..report.sections import verdict_text
+        from ..report.sections.controllability import verdict_text
 
         c, o = verdict_text(report.section("controllability").data)
         lines += ["", c] + ([o] if o else [])

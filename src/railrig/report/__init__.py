@@ -8,8 +8,9 @@ design review.
 ['summary', 'model', 'modes']
 
 ``report.write_html("wheelset.html")`` writes the HTML, ``report.write_pdf("wheelset.pdf")``
-the PDF (both atomically).  Sections are small functions in a registry
-(:func:`register_section`); see :mod:`railrig.report.builder`.
+the PDF (both atomically).  Each section is one module of :mod:`railrig.report.sections`
+(its compute, HTML and PDF functions); the shared drawing primitives are in
+:mod:`railrig.report.html` and :mod:`railrig.report.pdf`; see :mod:`railrig.report.builder`.
 """
 
 from __future__ import annotations
@@ -17,20 +18,21 @@ from __future__ import annotations
 from .analysis import ModalReach, frequency_grid, modal_reach, peak_modes
 from .builder import (
     Report,
-    ReportContext,
     available_sections,
     build_report,
     default_channels,
-    register_section,
     registered_sections,
 )
+from .context import ReportContext
 from .geometry import Scene, box_dimensions, build_scene
+from .spec import RenderedSection, SectionSpec
 
 __all__ = [
     "Report",
     "ReportContext",
     "build_report",
-    "register_section",
+    "SectionSpec",
+    "RenderedSection",
     "available_sections",
     "registered_sections",
     "default_channels",

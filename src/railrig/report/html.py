@@ -1,4 +1,6 @@
-"""Render a :class:`~railrig.report.builder.Report` to one self-contained HTML document.
+"""The HTML primitives of the report (tables, number formatting, energy bars, plot arrays, the
+palette) and the document: :func:`render_html` renders a
+:class:`~railrig.report.builder.Report` to one self-contained HTML file.
 
 Everything is inline: the CSS, plotly.js (from the installed plotly package), the schematic
 renderer (``railrig/viewer/static/scene.js``) and the data as a JSON script block, so the file
@@ -18,12 +20,18 @@ import jinja2
 import numpy as np
 
 from ..io.jsonable import to_plain
-from .builder import available_sections
 
 if TYPE_CHECKING:
     from .builder import Report
+    from .context import ReportContext
 
-__all__ = ["render_html", "plotly_js", "scene_js", "json_for_script"]
+__all__ = ["render_html", "plotly_js", "scene_js", "json_for_script", "rounded", "table", "Raw",
+           "fmt", "body_colours", "energy_bar", "top_shares", "plot_values", "PALETTE"]
+
+PALETTE = ("#1f5fa8", "#d0312d", "#2a9d5b", "#8e44ad", "#e67e22", "#17a2b8", "#6c757d",
+           "#b8860b", "#c2185b", "#3f51b5")
+
+"""Line colours of the report's plots, in order."""
 
 
 @lru_cache(maxsize=1)
@@ -59,6 +67,68 @@ def rounded(value: Any, digits: int = 6) -> Any:
     return value
 
 
+def table(headers: list[str], rows: list[list[Any]], cls: str = "", row_attrs=None) -> str:
+    """An HTML table; cells are escaped unless they are :class:`Raw`."""
+    head = "".join(f"<th>{escape(h)}</th>" for h in headers)
+    body = []
+    for k, r in enumerate(rows):
+        attrs = row_attrs[k] if row_attrs else ""
+        cells = "".join(f"<td>{c.html if isinstance(c, Raw) else escape(str(c))}</td>"
+                        for c in r)
+        body.append(f"<tr {attrs}>{cells}</tr>")
+    return (f'<table class="{cls}"><thead><tr>{head}</tr></thead>'
+            f'<tbody>{"".join(body)}</tbody></table>')
+
+
+class Raw:
+    """Pre-built HTML for a table cell."""
+
+    def __init__(self, html: str) -> None:
+        self.html = html
+
+
+def fmt(v: float, digits: int = 4) -> str:
+    """A number for people: fixed for moderate values, engineering otherwise."""
+    if v == 0:
+        return "0"
+    a = abs(v)
+    if 1e-3 <= a < 1e5:
+        return f"{v:.{digits}g}"
+    return f"{v:.{max(digits - 1, 1)}e}"
+
+
+def body_colours(ctx: ReportContext) -> dict[str, str]:
+    """Colour of each body in the schematic (``#rrggbb`` by body name)."""
+    return {b.name: b.colour for b in ctx.scene.bodies}
+
+
+def energy_bar(shares: dict[str, float], colours: dict[str, str]) -> str:
+    """A stacked bar of kinetic-energy shares per body (CSS, with a tooltip per part)."""
+    parts = []
+    for name, v in sorted(shares.items(), key=lambda kv: -kv[1]):
+        if v < 0.005:
+            continue
+        parts.append(f'<span style="width:{100 * v:.1f}%;background:{colours.get(name, "#999")}"'
+                     f' title="{escape(name)}: {100 * v:.1f} %"></span>')
+    return f'<div class="ebar">{"".join(parts)}</div>'
+
+
+def top_shares(shares: dict[str, float], n: int = 3, floor: float = 0.05) -> str:
+    """The ``n`` largest shares of at least ``floor`` as ``"name 62 %, …"``."""
+    items = sorted(shares.items(), key=lambda kv: -kv[1])[:n]
+    return ", ".join(f"{k} {100 * v:.0f} %" for k, v in items if v >= floor)
+
+
+def plot_values(values) -> list:
+    """An array for a plotly trace: 6 significant digits (the plots need no more and the
+    HTML stays small), ``None`` (a gap) for NaN and infinities."""
+    a = np.asarray(values, dtype=float).ravel()
+    out: list = []
+    for v in a:
+        out.append(float(f"{v:.6g}") if np.isfinite(v) else None)
+    return out
+
+
 def json_for_script(value: Any) -> str:
     """JSON safe inside an HTML ``<script>`` element (``<``, ``>`` and ``&`` escaped)."""
     text = json.dumps(to_plain(value), allow_nan=False, separators=(",", ":"))
@@ -79,10 +149,9 @@ def render_html(report: Report) -> str:
 
     ctx = report.context
     ctx.figures.clear()
-    specs = available_sections()
     rendered = []
     for s in report.sections:
-        fragment = specs[s.name].html(ctx, s.data)
+        fragment = s.spec.html(ctx, s.data)
         rendered.append({"name": escape(s.name), "title": escape(s.title), "html": fragment})
     names = {s.name for s in report.sections}
     data = {

@@ -41,7 +41,7 @@ from ..errors import AnalysisError, InputError, LabelError, ModelError
 from ..model import Model
 from ..model.paths import parameter_paths
 from ..report.analysis import frf_matrix, peak_modes
-from ..report.builder import ReportContext
+from ..report.context import ReportContext
 
 __all__ = ["ViewerState", "serve", "start_in_thread"]
 
