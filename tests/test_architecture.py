@@ -115,3 +115,42 @@ def test_no_cycle_no_problem_and_command_line(checker, tmp_path, capsys):
     (root / "src/railrig/two/b.py").write_text("from ..one import b\n", encoding="utf-8")
     assert checker.main(["--root", str(root)]) == 1
     assert "one -> two -> one" in capsys.readouterr().out
+
+
+def test_module_cycles_inside_an_opted_in_folder_only(checker, tmp_path, capsys):
+    # report/: a -> b (lazily) -> sub.c -> a is a cycle between its modules; other/ has one too
+    # but is not opted in; an import of a name from another folder is no step of this rule
+    root = _tree(tmp_path, {
+        "src/railrig/__init__.py": "",
+        "src/railrig/report/__init__.py": "from .a import A\n",
+        "src/railrig/report/a.py": "from .b import B\nfrom ..other.x import X\nA = 1\n",
+        "src/railrig/report/b.py": """
+            B = 2
+
+
+            def later():
+                from .sub.c import C
+                return C
+            """,
+        "src/railrig/report/sub/__init__.py": "",
+        "src/railrig/report/sub/c.py": "from ..a import A\nC = 3\n",
+        "src/railrig/other/__init__.py": "",
+        "src/railrig/other/x.py": "from .y import Y\nX = 4\n",
+        "src/railrig/other/y.py": "from .x import X\nY = 5\n",
+    })
+    problems = checker.check(root, ("report",))
+    assert len(problems) == 1
+    lines = problems[0].splitlines()
+    assert lines[0] == ("import cycle between modules of report/: report.a -> report.b -> "
+                        "report.sub.c -> report.a")
+    assert "src/railrig/report/a.py:1: report.a imports report.b" in lines[1]
+    assert "src/railrig/report/b.py:6: report.b imports report.sub.c" in lines[2]
+    assert "src/railrig/report/sub/c.py:1: report.sub.c imports report.a" in lines[3]
+    # not opted in: no problem; opted in on the command line: other/ is flagged as well
+    assert checker.check(root, ()) == []
+    assert checker.main(["--root", str(root), "--acyclic-folder", "other"]) == 1
+    out = capsys.readouterr().out
+    assert "modules of other/: other.x -> other.y -> other.x" in out
+    assert "report/" not in out
+    (root / "src/railrig/report/sub/c.py").write_text("C = 3\n", encoding="utf-8")
+    assert checker.check(root, ("report",)) == []

@@ -1,6 +1,6 @@
 """Check two rules of railrig's architecture by reading the source with :mod:`ast`.
 
-    python tools/check_architecture.py [--root DIR]
+    python tools/check_architecture.py [--root DIR] [--acyclic-folder NAME ...]
 
 1. **No private name crosses a module boundary.**  No module of ``src/railrig`` and no test
    under ``tests`` may import a ``_private`` name from another railrig module
@@ -11,6 +11,10 @@
 2. **No import cycle between the folders (sub-packages) of railrig.**  Folder ``P`` depends on
    folder ``Q`` when a module in ``P`` imports a module in ``Q``; the dependency graph must have
    no cycle.  Modules that sit directly in ``src/railrig`` are not units of this rule.
+3. **No import cycle between the modules of an opted-in folder** (:data:`ACYCLIC_FOLDERS`,
+   or ``--acyclic-folder``): inside such a folder (its sub-packages included), module ``a``
+   depends on module ``b`` when ``a`` imports ``b`` by name; that graph must have no cycle.
+   Folders not opted in may still have cycles between their own modules.
 
 Imports inside functions (lazy imports) count like module-level ones: they are dependencies
 all the same.  On a violation every offending import is printed with its file and line, a cycle
@@ -26,6 +30,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 PACKAGE = "railrig"
+ACYCLIC_FOLDERS = ("report",)
+"""Folders whose modules must not import each other in a cycle (rule 3)."""
 
 
 @dataclass(frozen=True)
@@ -272,10 +278,51 @@ def cycle_violations(tree: Tree) -> list[str]:
     return problems
 
 
-def check(root: Path) -> list[str]:
-    """All violations in the repository at ``root`` (``root/src/railrig``, ``root/tests``)."""
+def module_graph(tree: Tree, folder: str) -> dict[str, dict[str, Import]]:
+    """``{module: {module it imports: the import}}`` between the modules of ``folder``
+    (``railrig.<folder>`` and everything under it; module names relative to ``railrig``)."""
+    prefix = f"{PACKAGE}.{folder}"
+    graph: dict[str, dict[str, Import]] = {}
+    for module, path in tree.modules.items():
+        if not _within(module, prefix):
+            continue
+        a = module.removeprefix(PACKAGE + ".")
+        graph.setdefault(a, {})
+        for imp in _imports(path, tree, module):
+            if imp.module == module or not _within(imp.module, prefix) \
+                    or imp.module not in tree.modules:
+                continue
+            b = imp.module.removeprefix(PACKAGE + ".")
+            graph[a].setdefault(b, imp)
+    return graph
+
+
+def module_cycle_violations(tree: Tree, folder: str) -> list[str]:
+    """Rule 3 for one folder: one message per cycle, the chain of modules and the import of
+    every step."""
+    graph = module_graph(tree, folder)
+    problems = []
+    for comp in _strongly_connected(graph):
+        if len(comp) < 2:
+            continue
+        chain = _cycle_in(comp, graph)
+        lines = [f"import cycle between modules of {folder}/: " + " -> ".join(chain)]
+        for a, b in zip(chain, chain[1:], strict=False):
+            imp = graph[a][b]
+            lines.append(f"    {_show(imp.source, tree)}:{imp.line}: {a} imports {b}")
+        problems.append("\n".join(lines))
+    return problems
+
+
+def check(root: Path, acyclic_folders: tuple[str, ...] = ACYCLIC_FOLDERS) -> list[str]:
+    """All violations in the repository at ``root`` (``root/src/railrig``, ``root/tests``);
+    rule 3 for each of ``acyclic_folders`` that exists."""
     tree = Tree(root / "src")
-    return private_violations(tree, root / "tests") + cycle_violations(tree)
+    problems = private_violations(tree, root / "tests") + cycle_violations(tree)
+    for folder in acyclic_folders:
+        if tree.is_package(f"{PACKAGE}.{folder}"):
+            problems += module_cycle_violations(tree, folder)
+    return problems
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -283,14 +330,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--root", type=Path, default=Path(__file__).resolve().parents[1],
                         help="repository root holding src/railrig and tests (default: this "
                              "script's repository)")
+    parser.add_argument("--acyclic-folder", dest="acyclic", action="append", default=None,
+                        metavar="NAME", help="a folder whose modules must not import each "
+                        "other in a cycle (repeatable; default: "
+                        + ", ".join(ACYCLIC_FOLDERS) + ")")
     args = parser.parse_args(argv)
-    problems = check(args.root)
+    problems = check(args.root, tuple(args.acyclic) if args.acyclic else ACYCLIC_FOLDERS)
     for p in problems:
         print(p)
     if problems:
         print(f"{len(problems)} architecture problem(s)")
         return 1
-    print("architecture: no private names across modules, no import cycles between folders")
+    print("architecture: no private names across modules, no import cycles between folders "
+          "nor between the modules of " + ", ".join(f"{f}/" for f in ACYCLIC_FOLDERS))
     return 0
 
 

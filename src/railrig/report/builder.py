@@ -101,7 +101,7 @@ class Report:
         """The report as one self-contained HTML document (no external resources)."""
         from .html import render_html
 
-        return render_html(self)
+        return render_html(self.context, self.sections, self.created, self.skipped)
 
     def write_html(self, path: str | Path) -> Path:
         """Write :meth:`to_html` to ``path`` atomically; returns the path."""
@@ -113,7 +113,7 @@ class Report:
         from .pdf import render_pdf
 
         with atomic_path(path) as tmp:
-            render_pdf(self, tmp)
+            render_pdf(self.context, self.sections, tmp)
         return Path(path)
 
 

@@ -11,6 +11,7 @@ opens without a network.  Model-supplied text is escaped by the sections; the JS
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from functools import lru_cache
 from html import escape
 from importlib import resources
@@ -22,8 +23,8 @@ import numpy as np
 from ..io.jsonable import to_plain
 
 if TYPE_CHECKING:
-    from .builder import Report
     from .context import ReportContext
+    from .spec import RenderedSection
 
 __all__ = ["render_html", "plotly_js", "scene_js", "json_for_script", "rounded", "table", "Raw",
            "fmt", "body_colours", "energy_bar", "top_shares", "plot_values", "PALETTE"]
@@ -143,17 +144,19 @@ def _template() -> jinja2.Template:
     return env.from_string(text)
 
 
-def render_html(report: Report) -> str:
-    """The HTML document of ``report`` (see the module docstring)."""
+def render_html(ctx: ReportContext, sections: Sequence[RenderedSection], created: str,
+                skipped: Sequence[str] = ()) -> str:
+    """The HTML document of a report (see the module docstring): its context, its computed
+    ``sections`` (each rendered by its own ``html`` function), the time stamp ``created`` and
+    the names of the sections ``skipped`` (not available in this installation)."""
     from .. import __version__
 
-    ctx = report.context
     ctx.figures.clear()
     rendered = []
-    for s in report.sections:
+    for s in sections:
         fragment = s.spec.html(ctx, s.data)
         rendered.append({"name": escape(s.name), "title": escape(s.title), "html": fragment})
-    names = {s.name for s in report.sections}
+    names = {s.name for s in sections}
     data = {
         "model": ctx.model.name,
         "scene": ctx.scene.to_dict(),
@@ -162,6 +165,6 @@ def render_html(report: Report) -> str:
     }
     return _template().render(
         version=escape(__version__), model_name=escape(ctx.model.name),
-        created=escape(report.created), speed=ctx.speed, sections=rendered,
-        skipped=[escape(s) for s in report.skipped], plotly_js=plotly_js(),
+        created=escape(created), speed=ctx.speed, sections=rendered,
+        skipped=[escape(s) for s in skipped], plotly_js=plotly_js(),
         scene_js=scene_js(), data_json=json_for_script(rounded(data)))

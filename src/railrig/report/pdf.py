@@ -11,6 +11,7 @@ orthographic projection and equivalent boxes as the HTML renderer
 from __future__ import annotations
 
 import textwrap
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -21,8 +22,8 @@ from matplotlib.patches import Polygon
 from .geometry import ARROW_FRACTION, BOX_FACES, point_motion
 
 if TYPE_CHECKING:
-    from .builder import Report
     from .context import ReportContext
+    from .spec import RenderedSection
 
 __all__ = ["render_pdf", "draw_scene", "new_page", "draw_table", "chunks", "note",
            "style_axes", "PAGE", "INK", "MUTED", "MOVING_SHARE"]
@@ -233,12 +234,13 @@ def style_axes(ax) -> None:
     ax.grid(True, which="both", color="0.9", lw=0.4)
 
 
-def render_pdf(report: Report, path) -> None:
-    """Write ``report`` as a PDF to ``path`` (not atomic: see :meth:`Report.write_pdf`):
-    each section's pages, drawn by its own ``pdf`` renderer, in report order."""
-    with PdfPages(path, metadata={"Title": f"railrig report: {report.model.name}",
+def render_pdf(ctx: ReportContext, sections: Sequence[RenderedSection], path) -> None:
+    """Write a report's computed ``sections`` as a PDF to ``path`` (not atomic: see
+    :meth:`railrig.report.Report.write_pdf`): each section's pages, drawn by its own ``pdf``
+    renderer, in report order."""
+    with PdfPages(path, metadata={"Title": f"railrig report: {ctx.model.name}",
                                   "Creator": "railrig"}) as pages:
-        for s in report.sections:
+        for s in sections:
             fn = s.spec.pdf if s.spec is not None else None
             if fn is not None:
-                fn(report.context, s.data, pages)
+                fn(ctx, s.data, pages)
