@@ -123,7 +123,8 @@ def register(sub) -> None:
         "confidences on held-back operating conditions, retrain on all of DATASET and score "
         "them on each held-out dataset (made with other seeds, scatter and severities). "
         "Example: railrig evaluate train.nc --test dampers.nc --test springs.nc "
-        "--plot reliability.png")
+        "-o evaluation.json --plot reliability.png (then: railrig report MODEL --evaluation "
+        "evaluation.json)")
     p.add_argument("dataset", metavar="DATASET", help="training dataset ('railrig dataset')")
     p.add_argument("--test", action="append", required=True, metavar="FILE",
                    help="held-out dataset (repeatable); named by its file name")
@@ -144,9 +145,10 @@ def register(sub) -> None:
     p.add_argument("--unknown-below", type=float, default=0.3, metavar="CONFIDENCE",
                    help="an answer whose best confidence is below this counts as unknown")
     p.add_argument("--confusion", action="store_true", help="print the confusion matrices")
-    p.add_argument("--format", choices=("table", "json"), default="table",
+    p.add_argument("--format", choices=("table", "json"), default=None,
                    help="printed result (json: every score, reliability table and confusion "
-                   "matrix)")
+                   "matrix, what 'railrig report --evaluation FILE' shows; default json when "
+                   "-o FILE ends in .json, else table)")
     p.add_argument("--plot", metavar="FILE", help="reliability diagrams (.png/.svg/.pdf)")
     p.add_argument("--save", metavar="DIR", help="save the calibrated diagnosers in DIR as "
                    "neural.pkl and fuzzy.json (DIR is created)")
@@ -448,7 +450,9 @@ def cmd_evaluate(args) -> int:
         result = run_protocol(train, tests, model, trainers=trainers,
                               calibration_fraction=args.calibration, seed=args.seed,
                               unknown_below=args.unknown_below)
-    if args.format == "json":
+    fmt = args.format or ("json" if str(args.output_file or "").lower().endswith(".json")
+                          else "table")
+    if fmt == "json":
         from ..io.jsonable import to_json
 
         emit(args, to_json(result.to_dict()))

@@ -39,6 +39,10 @@ def register(sub) -> None:
                    "(needs --recording)")
     p.add_argument("--payload", type=float, default=None,
                    help="payload of the diagnosed run, kg (default: the recording's)")
+    p.add_argument("--evaluation", metavar="FILE",
+                   help="diagnosis evaluation written by 'railrig evaluate ... -o FILE.json': "
+                   "adds the evaluation section (per-set scores, confusion matrices, "
+                   "reliability diagrams)")
     p.add_argument("--list-analyses", action="store_true",
                    help="list the report sections available and exit")
     p.add_argument("--quiet", action="store_true", help="print only the path(s) written")
@@ -74,7 +78,7 @@ def cmd_report(args) -> int:
         raise InputError(f"--speed {args.speed}: expected a positive speed in m/s")
     if args.track_class not in (5, 6):
         raise InputError(f"--track-class {args.track_class}: expected 5 or 6")
-    for opt in ("recording", "diagnoser"):
+    for opt in ("recording", "diagnoser", "evaluation"):
         value = getattr(args, opt)
         if value is not None and not Path(value).exists():
             raise InputError(f"--{opt} {value}: no such file")
@@ -83,7 +87,7 @@ def cmd_report(args) -> int:
     report = build_report(model, analyses=analyses, channels=args.bode_channels or None,
                           speed=args.speed, track_class=args.track_class,
                           recording=args.recording, diagnoser=args.diagnoser,
-                          payload=args.payload)
+                          payload=args.payload, evaluation=args.evaluation)
     out = Path(args.output_file or f"{model.name}.html")
     if out.parent and not out.parent.exists():
         raise InputError(f"-o {out}: directory '{out.parent}' does not exist")
@@ -146,6 +150,14 @@ def _where_run_lines(report, names) -> list[str]:
                 lines.append(f"  {k:2d}  {m['f_id']:8.4f} Hz  zeta {m['zeta_id']:.4f}{true}")
         else:
             lines += ["", "identification: no modes identified (" + d["ident_reason"] + ")"]
+    if "evaluation" in names:
+        from ..report.sections.evaluation import HEADERS, score_rows
+
+        d = report.section("evaluation").data
+        lines += ["", f"evaluation of the diagnosers ({d['source']}): " + ", ".join(
+            HEADERS[1:7])]
+        for row in score_rows(d):
+            lines.append("  " + "  ".join(row[:7]))
     if "diagnosis" in names:
         d = report.section("diagnosis").data
         lines += ["", f"diagnosis ({d['diagnoser']}): rank, suspect, confidence, severity"]

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from ..errors import ModelError
+from ..errors import InputError, ModelError
 from .evaluation import Diagnosis, faulty_elements
 from .faults import HEALTHY
 
@@ -296,6 +296,58 @@ class ProtocolResult:
                 "n_train": self.n_train, "n_calibration": self.n_calibration,
                 "units": {"severity_mae": "lost fraction (1)", "ece": "1",
                           "confidence": "1"}}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str = "evaluation") -> ProtocolResult:
+        """The result back from :meth:`to_dict` (as ``railrig evaluate --format json``
+        writes it; ``null`` numbers are NaN).  The trained diagnosers are not part of it.
+
+        Raises
+        ------
+        InputError
+            A missing or mistyped field, named by ``source`` and its path
+            (``scores[1].confusion.counts``).
+        """
+        def get(d, key, where, kind):
+            if not isinstance(d, Mapping) or key not in d:
+                raise InputError(f"{source}: {where}{key}: missing (expected the result "
+                                 "'railrig evaluate --format json' writes)")
+            value = d[key]
+            ok = (value is None or isinstance(value, int | float)) if kind is float else \
+                isinstance(value, kind) and not (kind is int and isinstance(value, bool))
+            if not ok:
+                raise InputError(f"{source}: {where}{key}: expected {kind.__name__}, got "
+                                 f"{type(value).__name__}")
+            return float("nan") if kind is float and value is None else value
+
+        scores = []
+        for k, s in enumerate(get(data, "scores", "", list)):
+            w = f"scores[{k}]."
+            rel = get(s, "reliability", w, dict)
+            table = xr.Dataset({name: ("bin", np.array(get(rel, name, w + "reliability.", list),
+                                                       dtype=float))
+                                for name in ("lower", "upper", "count", "confidence",
+                                             "accuracy")})
+            table = table.assign(count=table["count"].astype(int)).assign_coords(
+                bin=np.arange(table.sizes["bin"]))
+            conf = get(s, "confusion", w, dict)
+            labels = [str(v) for v in get(conf, "labels", w + "confusion.", list)]
+            counts = np.array(get(conf, "counts", w + "confusion.", list), dtype=int).reshape(
+                len(labels), len(labels))
+            numbers = {key: get(s, key, w, float) for key in (
+                "top1", "top3", "top1_distinguishable", "double_top2", "severity_mae", "ece",
+                "max_wrong_confidence", "unknown", "temperature")}
+            scores.append(HeldOutScore(
+                name=get(s, "name", w, str), set_name=get(s, "set_name", w, str),
+                n_single=get(s, "n_single", w, int), n_double=get(s, "n_double", w, int),
+                indistinguishable=get(s, "indistinguishable", w, int), reliability=table,
+                confusion=xr.DataArray(counts, dims=("true", "predicted"),
+                                       coords={"true": labels, "predicted": labels},
+                                       attrs={"units": "cases"}), **numbers))
+        groups = {str(m): frozenset(map(str, g)) for g in get(data, "groups", "", list)
+                  for m in g}
+        return cls(tuple(scores), groups, tuple(map(str, get(data, "undetectable", "", list))),
+                   get(data, "n_train", "", int), get(data, "n_calibration", "", int))
 
 
 def run_protocol(train: xr.Dataset, heldout: Mapping[str, xr.Dataset], model, *,

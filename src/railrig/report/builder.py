@@ -123,6 +123,7 @@ def build_report(model: Model, *, analyses: Sequence[str] | None = None,
                  recording: str | Path | Any | None = None,
                  diagnoser: str | Path | Any | None = None,
                  payload: float | None = None,
+                 evaluation: str | Path | Any | None = None,
                  extra_sections: Sequence[SectionSpec] = ()) -> Report:
     """Compute everything a report shows.
 
@@ -147,11 +148,16 @@ def build_report(model: Model, *, analyses: Sequence[str] | None = None,
         A diagnoser saved by ``railrig train`` (or loaded); adds the diagnosis section.
     payload : float, optional
         Payload, kg, of the diagnosed run (default: the recording's ``payload_kg``).
+    evaluation : path, dict or ProtocolResult, optional
+        A diagnosis evaluation: the result of
+        :func:`railrig.diagnosis.protocol.run_protocol`, its ``to_dict()`` or the JSON file
+        ``railrig evaluate ... -o FILE.json`` writes; adds the evaluation section.
     extra_sections : sequence of SectionSpec
         Sections beyond the built-in ones (placed by their ``order``).
 
-    With ``diagnoser`` the diagnosis section is included, and with a ``recording`` but no
-    diagnoser the identification section, whatever ``analyses`` says.
+    With ``diagnoser`` the diagnosis section is included, with a ``recording`` but no
+    diagnoser the identification section, and with ``evaluation`` the evaluation section,
+    whatever ``analyses`` says.
 
     Returns
     -------
@@ -173,11 +179,13 @@ def build_report(model: Model, *, analyses: Sequence[str] | None = None,
                              "one of " + ", ".join(n for n in known if not known[n].always))
     implied = {"diagnosis"} if diagnoser is not None else (
         {"identification"} if recording is not None else set())
+    if evaluation is not None:
+        implied.add("evaluation")
     skipped = tuple(dict.fromkeys(a for a in [*wanted, *sorted(implied)] if a not in specs))
     chosen = _check_channels(model, channels) if channels else default_channels(model)
     ctx = ReportContext(model, chosen, speed, channels_given=bool(channels),
                         track_class=track_class, recording=recording, diagnoser=diagnoser,
-                        payload=payload)
+                        payload=payload, evaluation=evaluation)
     rendered = []
     for name, spec in specs.items():
         include = spec.always or name in implied or (

@@ -11,6 +11,7 @@ from . import (
     comfort,
     controllability,
     diagnosis,
+    evaluation,
     frf,
     identification,
     model,
@@ -37,5 +38,6 @@ SECTIONS = (
     replication.SECTION,
     identification.SECTION,
     diagnosis.SECTION,
+    evaluation.SECTION,
 )
 """The built-in sections in report order (their ``order`` fields ascending)."""
