@@ -31,6 +31,7 @@ def comfort_class(n_mv: float) -> str:
 
 
 def compute(ctx: ReportContext) -> dict[str, Any] | None:
+    """The section's data for ``ctx`` (``None``: nothing to show for this model)."""
     from ...vehicle.running import exciter_positions, stand_comfort
 
     if not exciter_positions(ctx.model):
@@ -49,6 +50,8 @@ def compute(ctx: ReportContext) -> dict[str, Any] | None:
 
 
 def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
+    """The section as an HTML fragment (model-supplied text escaped); plotly figures go
+    to ``ctx.figures``."""
     rows = [[r["position"], f"{r['N_MV']:.3f}", comfort_class(r["N_MV"]),
              f"{r['a_XP95']:.3g}", f"{r['a_YP95']:.3g}", f"{r['a_ZP95']:.3g}",
              f"{r['Wz_y']:.3f}" if r["Wz_y"] is not None else "",
@@ -65,6 +68,7 @@ def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
 
 
 def pdf_pages(ctx: ReportContext, d: dict[str, Any], pages: PdfPages) -> None:
+    """The section's A4 pages, added to ``pages``."""
     fig = new_page("Ride comfort on the stand", ctx)
     fig.text(0.04, 0.89, f"Exciters driven as if running at {d['speed']:.4g} m/s "
              f"({3.6 * d['speed']:.0f} km/h) over an FRA class {d['track_class']} track; "

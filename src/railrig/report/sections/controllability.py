@@ -26,6 +26,7 @@ if TYPE_CHECKING:
 
 
 def compute(ctx: ReportContext) -> dict[str, Any] | None:
+    """The section's data for ``ctx`` (``None``: nothing to show for this model)."""
     modal = ctx.modal
     if not modal.modes:
         return None
@@ -47,6 +48,8 @@ def compute(ctx: ReportContext) -> dict[str, Any] | None:
 
 
 def verdict_text(d: dict[str, Any]) -> tuple[str, str]:
+    """The verdict in words: which modes the inputs cannot excite, which the outputs cannot
+    see (or why the structure analysis gave none)."""
     if "error" in d:
         return ("railrig.analysis.structure could not analyse this system: " + d["error"], "")
     n = len(d["modes"])
@@ -108,6 +111,8 @@ def _reach_figures(d: dict[str, Any]) -> tuple[dict, dict | None]:
 
 
 def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
+    """The section as an HTML fragment (model-supplied text escaped); plotly figures go
+    to ``ctx.figures``."""
     c, o = verdict_text(d)
     if "error" in d:
         return f'<div class="verdict"><p>{escape(c)}</p></div>'
@@ -143,6 +148,7 @@ def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
 
 
 def pdf_pages(ctx: ReportContext, d: dict[str, Any], pages: PdfPages) -> None:
+    """The section's A4 pages, added to ``pages``."""
     fig = new_page("Controllability and observability", ctx)
     c, o = verdict_text(d)
     y = 0.9

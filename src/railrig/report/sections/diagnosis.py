@@ -24,6 +24,7 @@ if TYPE_CHECKING:
 
 
 def compute(ctx: ReportContext) -> dict[str, Any] | None:
+    """The section's data for ``ctx`` (``None``: nothing to show for this model)."""
     from ...diagnosis import load_diagnoser
     from ...diagnosis.faults import HEALTHY
 
@@ -58,6 +59,7 @@ def compute(ctx: ReportContext) -> dict[str, Any] | None:
 
 
 def describe_element(ctx: ReportContext, name: str) -> str:
+    """``"TYPE between BODY_I and BODY_J"`` for the element ``name`` ("" if no such element)."""
     for e in ctx.model.elements:
         if e.name == name:
             return f"{e.type} between {e.body_i} and {e.body_j}"
@@ -65,6 +67,8 @@ def describe_element(ctx: ReportContext, name: str) -> str:
 
 
 def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
+    """The section as an HTML fragment (model-supplied text escaped); plotly figures go
+    to ``ctx.figures``."""
     best = d["suspects"][0]
     if best["label"] == "healthy":
         verdict = (f"Most likely <b>healthy</b> (confidence {best['confidence']:.2f}).")
@@ -100,6 +104,7 @@ def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
 
 
 def pdf_pages(ctx: ReportContext, d: dict[str, Any], pages: PdfPages) -> None:
+    """The section's A4 pages, added to ``pages``."""
     fig = new_page("Diagnosis", ctx)
     best = d["suspects"][0]
     if best["label"] == "healthy":

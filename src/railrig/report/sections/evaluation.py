@@ -44,6 +44,7 @@ SCORES_PER_PAGE = 3  # reliability diagram over confusion matrix, side by side, 
 
 
 def compute(ctx: ReportContext) -> dict[str, Any] | None:
+    """The section's data for ``ctx`` (``None``: nothing to show for this model)."""
     if ctx.evaluation is None:
         raise InputError("the evaluation section needs an evaluation: give --evaluation FILE "
                          "(the JSON 'railrig evaluate ... -o FILE.json' writes)")
@@ -151,6 +152,8 @@ def _reliability_figure(d: dict[str, Any], set_name: str) -> dict[str, Any]:
 
 
 def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
+    """The section as an HTML fragment (model-supplied text escaped); plotly figures go
+    to ``ctx.figures``."""
     parts = [f'<p class="note">{escape(_intro(d))}</p>',
              table(HEADERS, score_rows(d), "evaluation"),
              f'<p class="note">{escape(_groups_text(d))}</p>']
@@ -178,6 +181,7 @@ def _short(label: str, n: int = 18) -> str:
 
 
 def pdf_pages(ctx: ReportContext, d: dict[str, Any], pages: PdfPages) -> None:
+    """The section's A4 pages, added to ``pages``."""
     rows = score_rows(d)
     for k, chunk in enumerate(chunks(rows, 20)):
         fig = new_page("Evaluation of the diagnosers" + (" (cont.)" if k else ""), ctx)

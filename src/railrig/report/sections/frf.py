@@ -22,6 +22,7 @@ if TYPE_CHECKING:
 
 
 def compute(ctx: ReportContext) -> dict[str, Any] | None:
+    """The section's data for ``ctx`` (``None``: nothing to show for this model)."""
     if not ctx.channels:
         return None
     f = ctx.frequency
@@ -129,6 +130,8 @@ def _frf_figure(d: dict[str, Any], ch: dict[str, Any]) -> dict[str, Any]:
 
 
 def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
+    """The section as an HTML fragment (model-supplied text escaped); plotly figures go
+    to ``ctx.figures``."""
     parts = ['<p class="note">Magnitude and phase of the frequency response of each chosen '
              'channel (output / input). Grey lines and triangles: all natural frequencies (hover '
              'for the mode); red dotted lines numbered at the top: the modes that make this '
@@ -146,6 +149,7 @@ def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
 
 
 def pdf_pages(ctx: ReportContext, d: dict[str, Any], pages: PdfPages) -> None:
+    """The section's A4 pages, added to ``pages``."""
     f = d["frequency"]
     chans = d["channels"]
     for start in range(0, len(chans), 2):

@@ -105,6 +105,7 @@ def simulated_recording(ctx: ReportContext, plan: dict[str, Any]):
 
 
 def compute(ctx: ReportContext) -> dict[str, Any] | None:
+    """The section's data for ``ctx`` (``None``: nothing to show for this model)."""
     from ...identification.modalid import compare_modes, identify_modes
     from ...identification.spectral import estimate
     from ...stand.randomtest import exact_reference
@@ -198,6 +199,7 @@ def compute(ctx: ReportContext) -> dict[str, Any] | None:
 
 
 def shown_pairs(d: dict[str, Any], limit: int = 4) -> list[tuple[int, int]]:
+    """The (output, input) index pairs plotted: the first ``limit`` in output-major order."""
     return [(o, i) for o in range(len(d["outputs"])) for i in range(len(d["inputs"]))][:limit]
 
 
@@ -320,6 +322,8 @@ def _stability_figure(d: dict[str, Any]) -> dict:
 
 
 def identification_intro(d: dict[str, Any]) -> str:
+    """One paragraph saying where the data came from (the simulated test's plan or the
+    recording)."""
     if d["source"] == "simulated":
         p = d["plan"]
         return (f"A simulated random test on the model: {p['excite']} driven by band-limited "
@@ -333,6 +337,8 @@ def identification_intro(d: dict[str, Any]) -> str:
 
 
 def modes_rows(d: dict[str, Any]) -> tuple[list[str], list[list[Any]]]:
+    """Header and rows of the identified-modes table (with the paired true modes when the
+    outputs are the model's)."""
     if d["modes"] and "f_true" in d["modes"][0]:
         head = ["mode", "f_id [Hz]", "f_true [Hz]", "Δf/f", "ζ_id [-]", "ζ_true [-]", "Δζ/ζ",
                 "MAC", "model mode"]
@@ -348,6 +354,8 @@ def modes_rows(d: dict[str, Any]) -> tuple[list[str], list[list[Any]]]:
 
 
 def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
+    """The section as an HTML fragment (model-supplied text escaped); plotly figures go
+    to ``ctx.figures``."""
     if "reason" in d:
         return f'<p class="note">Not computed from {escape(d["name"])}: {escape(d["reason"])}.</p>'
     parts = [f'<p class="note">{escape(identification_intro(d))} Welch estimates (Hann, '
@@ -384,6 +392,7 @@ def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
 
 
 def pdf_pages(ctx: ReportContext, d: dict[str, Any], pages: PdfPages) -> None:
+    """The section's A4 pages, added to ``pages``."""
     fig = new_page("Identification", ctx)
     if "reason" in d:
         note(fig, 0.88, f"Not computed from {d['name']}: {d['reason']}.", size=10,

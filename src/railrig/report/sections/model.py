@@ -24,6 +24,7 @@ if TYPE_CHECKING:
 UNITS = {"force": "N", "moment": "N m", "displacement": "m"}
 
 def compute(ctx: ReportContext) -> dict[str, Any]:
+    """The section's data for ``ctx`` (``None``: nothing to show for this model)."""
     m = ctx.model
     bodies = []
     for b, box in zip(m.bodies, ctx.scene.bodies, strict=True):
@@ -58,6 +59,8 @@ def compute(ctx: ReportContext) -> dict[str, Any]:
 
 
 def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
+    """The section as an HTML fragment (model-supplied text escaped); plotly figures go
+    to ``ctx.figures``."""
     legend = "".join(f'<span class="key"><i style="background:{b["colour"]}"></i>'
                      f'{escape(b["name"])}</span>' for b in d["scene"]["bodies"])
     legend += ('<span class="key"><i class="zig"></i>spring / bushing</span>'
@@ -98,6 +101,7 @@ WIDTHS = {"Elements": [0.12, 0.07, 0.17, 0.17, 0.28, 0.19],
 
 
 def pdf_pages(ctx: ReportContext, d: dict[str, Any], pages: PdfPages) -> None:
+    """The section's A4 pages, added to ``pages``."""
     blocks = [("Bodies", ["body", "mass [kg]", "Ixx / Iyy / Izz [kg m²]", "CoG [m]",
                           "box [m]", "DOFs"], d["bodies"]),
               ("Inputs (actuators)", ["input", "type", "unit", "direction", "acts on"],

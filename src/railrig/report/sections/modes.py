@@ -26,6 +26,7 @@ if TYPE_CHECKING:
 
 
 def compute(ctx: ReportContext) -> dict[str, Any] | None:
+    """The section's data for ``ctx`` (``None``: nothing to show for this model)."""
     modal = ctx.modal
     rows = []
     for m in modal.modes:
@@ -41,6 +42,8 @@ def compute(ctx: ReportContext) -> dict[str, Any] | None:
 
 
 def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
+    """The section as an HTML fragment (model-supplied text escaped); plotly figures go
+    to ``ctx.figures``."""
     if not d["rows"]:
         return "<p>The model has no oscillatory modes.</p>"
     colours = body_colours(ctx)
@@ -80,6 +83,7 @@ def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
 
 
 def pdf_pages(ctx: ReportContext, d: dict[str, Any], pages: PdfPages) -> None:
+    """The section's A4 pages, added to ``pages``."""
     rows = d["rows"]
     if not rows:
         return

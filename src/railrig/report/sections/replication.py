@@ -19,6 +19,7 @@ REPLICATION_SPEED = 160 / 3.6  # m/s, imitated when the report is given no speed
 REPLICATION_ITERATIONS = 4
 
 def compute(ctx: ReportContext) -> dict[str, Any] | None:
+    """The section's data for ``ctx`` (``None``: nothing to show for this model)."""
     from ...stand.replication import replicate, running_target
     from ...vehicle.running import exciter_positions
 
@@ -67,6 +68,8 @@ def _replication_tables(d: dict[str, Any]):
 
 
 def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
+    """The section as an HTML fragment (model-supplied text escaped); plotly figures go
+    to ``ctx.figures``."""
     head, rows, dem_head, dem = _replication_tables(d)
     warns = "".join(f"<li>{escape(w)}</li>" for w in d["result"]["warnings"])
     unreachable = max(d["result"]["unreachable"].values())
@@ -81,6 +84,7 @@ def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
 
 
 def pdf_pages(ctx: ReportContext, d: dict[str, Any], pages) -> None:
+    """The section's A4 pages, added to ``pages``."""
     head, rows, dem_head, dem = _replication_tables(d)
     fig = new_page("Drive-signal iteration", ctx)
     y = note(fig, 0.9, _replication_note(d), width=160)

@@ -14,6 +14,7 @@ from ..spec import SectionSpec
 
 
 def compute(ctx: ReportContext) -> dict[str, Any] | None:
+    """The section's data for ``ctx`` (``None``: nothing to show for this model)."""
     from ...stand.rotation import rotation_test
     from ...stand.twist import stand_supports
 
@@ -54,10 +55,13 @@ _ROT_NOTE = ("The bogie with its wheelsets is turned on the rig's turntable agai
 
 
 def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
+    """The section as an HTML fragment (model-supplied text escaped); plotly figures go
+    to ``ctx.figures``."""
     return f'<p class="note">{escape(_ROT_NOTE)}</p>' + table(_ROT_HEAD, _rotation_rows(d))
 
 
 def pdf_pages(ctx: ReportContext, d: dict[str, Any], pages) -> None:
+    """The section's A4 pages, added to ``pages``."""
     fig = new_page("Bogie rotational resistance", ctx)
     y = note(fig, 0.9, _ROT_NOTE, width=160)
     ax = fig.add_axes((0.04, 0.3, 0.92, y - 0.34))

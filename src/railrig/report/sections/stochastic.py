@@ -41,6 +41,7 @@ MAX_STOCHASTIC_OUTPUTS = 30
 
 
 def unit_label(u: str) -> str:
+    """The unit as shown on an axis (``"1"`` for a dimensionless output)."""
     return u or "1"
 
 
@@ -133,6 +134,7 @@ def _stochastic_grid(ctx: ReportContext) -> np.ndarray:
 
 
 def compute(ctx: ReportContext) -> dict[str, Any] | None:
+    """The section's data for ``ctx`` (``None``: nothing to show for this model)."""
     from ...analysis.stochastic import output_psd
     from ...vehicle.running import exciter_positions
     from ...vehicle.track import track_psd_temporal, track_spectrum
@@ -193,6 +195,8 @@ def compute(ctx: ReportContext) -> dict[str, Any] | None:
 
 
 def unit_groups(d: dict[str, Any]) -> list[tuple[str, list[int]]]:
+    """The outputs reached by the excitation, grouped by unit: ``[(unit, [index, ...])]``
+    (one PSD plot each)."""
     groups: dict[str, list[int]] = {}
     for k, u in enumerate(d["units"]):
         groups.setdefault(u, []).append(k)
@@ -233,6 +237,7 @@ def _psd_figure(ctx: ReportContext, d: dict[str, Any], unit: str, idx: list[int]
 
 
 def drive_text(d: dict[str, Any]) -> str:
+    """The drive in words: per direction, the exciters and their delays."""
     parts = []
     for dr in d["drives"]:
         delays = ", ".join(f"{n} {1e3 * t:.0f} ms" for n, t in zip(dr["inputs"], dr["delays"],
@@ -243,6 +248,8 @@ def drive_text(d: dict[str, Any]) -> str:
 
 
 def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
+    """The section as an HTML fragment (model-supplied text escaped); plotly figures go
+    to ``ctx.figures``."""
     if "reason" in d:
         return f'<p class="note">Not computed: {escape(d["reason"])}.</p>'
     head = (f'<div class="verdict"><p>The exciters driven as if the vehicle ran at '
@@ -278,6 +285,7 @@ def _draw_mode_lines(ax, ctx: ReportContext, fmin: float, fmax: float) -> None:
 
 
 def pdf_pages(ctx: ReportContext, d: dict[str, Any], pages: PdfPages) -> None:
+    """The section's A4 pages, added to ``pages``."""
     fig = new_page("Stochastic response when running", ctx)
     if "reason" in d:
         note(fig, 0.88, "Not computed: " + d["reason"] + ".", size=10, colour=INK)

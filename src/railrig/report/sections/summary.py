@@ -23,6 +23,7 @@ if TYPE_CHECKING:
 
 
 def compute(ctx: ReportContext) -> dict[str, Any]:
+    """The section's data for ``ctx`` (``None``: nothing to show for this model)."""
     m = ctx.model
     modal = ctx.modal
     meta = dict(m.metadata or {})
@@ -56,6 +57,8 @@ def compute(ctx: ReportContext) -> dict[str, Any]:
 
 
 def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
+    """The section as an HTML fragment (model-supplied text escaped); plotly figures go
+    to ``ctx.figures``."""
     facts = []
     facts.append(f"<li><b>{d['n_modes']}</b> oscillatory modes"
                  + (f", {d['real']} over-damped eigenvalue(s)" if d["real"] else "")
@@ -80,6 +83,7 @@ def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
 
 
 def pdf_pages(ctx: ReportContext, d: dict[str, Any], pages: PdfPages) -> None:
+    """The section's A4 pages, added to ``pages``."""
     fig = new_page(f"{d['name']}", ctx)
     y = 0.9
     if d["description"]:

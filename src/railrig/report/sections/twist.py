@@ -18,6 +18,7 @@ from ..spec import SectionSpec
 
 
 def compute(ctx: ReportContext) -> dict[str, Any] | None:
+    """The section's data for ``ctx`` (``None``: nothing to show for this model)."""
     from ...stand.twist import (
         DEFAULT_LIMIT,
         stand_supports,
@@ -75,6 +76,8 @@ def _twist_note(d: dict[str, Any]) -> str:
 
 
 def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
+    """The section as an HTML fragment (model-supplied text escaped); plotly figures go
+    to ``ctx.figures``."""
     parts = [f'<p class="note">{escape(_twist_note(d))}</p>']
     for run in d["runs"]:
         r = run["result"]
@@ -94,6 +97,7 @@ def html_fragment(ctx: ReportContext, d: dict[str, Any]) -> str:
 
 
 def pdf_pages(ctx: ReportContext, d: dict[str, Any], pages) -> None:
+    """The section's A4 pages, added to ``pages``."""
     fig = new_page("Twist test: wheel unloading", ctx)
     y = note(fig, 0.9, _twist_note(d), width=160)
     width = 0.92 / max(len(d["runs"]), 1)
