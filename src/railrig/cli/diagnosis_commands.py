@@ -127,7 +127,8 @@ def register(sub) -> None:
         "with other seeds, scatter and severities) and on sets of faults outside the "
         "candidate set (--novel). "
         "Example: railrig evaluate train.nc --test dampers.nc --test springs.nc "
-        "--novel lateral.nc --plot reliability.png")
+        "--novel lateral.nc -o evaluation.json --plot reliability.png (then: railrig report "
+        "MODEL --evaluation evaluation.json)")
     p.add_argument("dataset", metavar="DATASET", help="training dataset ('railrig dataset')")
     p.add_argument("--test", action="append", required=True, metavar="FILE",
                    help="held-out dataset (repeatable); named by its file name")
@@ -157,9 +158,10 @@ def register(sub) -> None:
                    help="an answer whose best confidence is below this also counts as "
                    "unknown (default 0: only the distance test)")
     p.add_argument("--confusion", action="store_true", help="print the confusion matrices")
-    p.add_argument("--format", choices=("table", "json"), default="table",
+    p.add_argument("--format", choices=("table", "json"), default=None,
                    help="printed result (json: every score, reliability table and confusion "
-                   "matrix)")
+                   "matrix, what 'railrig report --evaluation FILE' shows; default json when "
+                   "-o FILE ends in .json, else table)")
     p.add_argument("--plot", metavar="FILE", help="reliability diagrams (.png/.svg/.pdf)")
     p.add_argument("--save", metavar="DIR", help="save the calibrated diagnosers in DIR as "
                    "neural.pkl and fuzzy.json (DIR is created)")
@@ -471,7 +473,9 @@ def cmd_evaluate(args) -> int:
                               n_folds=args.folds, seed=args.seed,
                               unknown_below=args.unknown_below,
                               false_alarm=args.false_alarm, novel=novel)
-    if args.format == "json":
+    fmt = args.format or ("json" if str(args.output_file or "").lower().endswith(".json")
+                          else "table")
+    if fmt == "json":
         from ..io.jsonable import to_json
 
         emit(args, to_json(result.to_dict()))

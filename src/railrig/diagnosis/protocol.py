@@ -521,6 +521,77 @@ class ProtocolResult:
                 "units": {"severity_mae": "lost fraction (1)", "ece": "1",
                           "confidence": "1"}}
 
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str = "evaluation") -> ProtocolResult:
+        """The result back from :meth:`to_dict` (as ``railrig evaluate --format json``
+        writes it; ``null`` numbers are NaN).  The trained diagnosers are not part of it.
+
+        Raises
+        ------
+        InputError
+            A missing or mistyped field, named by ``source`` and its path
+            (``scores[1].confusion.counts``).
+        """
+        def get(d, key, where, kind):
+            if not isinstance(d, Mapping) or key not in d:
+                raise InputError(f"{source}: {where}{key}: missing (expected the result "
+                                 "'railrig evaluate --format json' writes)")
+            value = d[key]
+            ok = (value is None or isinstance(value, int | float)) if kind is float else \
+                isinstance(value, kind) and not (kind is int and isinstance(value, bool))
+            if not ok:
+                raise InputError(f"{source}: {where}{key}: expected {kind.__name__}, got "
+                                 f"{type(value).__name__}")
+            return float("nan") if kind is float and value is None else value
+
+        scores = []
+        for k, s in enumerate(get(data, "scores", "", list)):
+            w = f"scores[{k}]."
+            rel = get(s, "reliability", w, dict)
+            table = xr.Dataset({name: ("bin", np.array(get(rel, name, w + "reliability.", list),
+                                                       dtype=float))
+                                for name in ("lower", "upper", "count", "confidence",
+                                             "accuracy")})
+            table = table.assign(count=table["count"].astype(int)).assign_coords(
+                bin=np.arange(table.sizes["bin"]))
+            conf = get(s, "confusion", w, dict)
+            labels = [str(v) for v in get(conf, "labels", w + "confusion.", list)]
+            counts = np.array(get(conf, "counts", w + "confusion.", list), dtype=int).reshape(
+                len(labels), len(labels))
+            numbers = {key: get(s, key, w, float) for key in (
+                "top1", "top3", "top1_distinguishable", "double_top2", "severity_mae", "ece",
+                "max_wrong_confidence", "unknown", "temperature")}
+            numbers.update({key: get(s, key, w, float) for key in (
+                "ece_sd", "ece_null", "unknown_wrong") if key in s})   # optional fields
+            scores.append(HeldOutScore(
+                name=get(s, "name", w, str), set_name=get(s, "set_name", w, str),
+                n_single=get(s, "n_single", w, int), n_double=get(s, "n_double", w, int),
+                indistinguishable=get(s, "indistinguishable", w, int), reliability=table,
+                confusion=xr.DataArray(counts, dims=("true", "predicted"),
+                                       coords={"true": labels, "predicted": labels},
+                                       attrs={"units": "cases"}), **numbers))
+        groups = {str(m): frozenset(map(str, g)) for g in get(data, "groups", "", list)
+                  for m in g}
+        novel = []
+        for k, s in enumerate(data.get("novel", []) if isinstance(data, Mapping) else []):
+            w = f"novel[{k}]."
+            novel.append(NovelScore(
+                name=get(s, "name", w, str), set_name=get(s, "set_name", w, str),
+                n_cases=get(s, "n_cases", w, int),
+                **{key: get(s, key, w, float) for key in (
+                    "unknown", "called_healthy", "max_confidence", "median_novelty")}))
+        optional = {}
+        if "n_folds" in data:
+            optional["n_folds"] = get(data, "n_folds", "", int)
+        if "false_alarm" in data:
+            optional["false_alarm"] = get(data, "false_alarm", "", float)
+        if "thresholds" in data:
+            optional["thresholds"] = {str(k): float(v) for k, v in
+                                      get(data, "thresholds", "", dict).items()}
+        return cls(tuple(scores), groups, tuple(map(str, get(data, "undetectable", "", list))),
+                   get(data, "n_train", "", int), get(data, "n_calibration", "", int),
+                   novel=tuple(novel), **optional)
+
 
 def run_protocol(train: xr.Dataset, heldout: Mapping[str, xr.Dataset], model, *,
                  trainers: Mapping[str, Callable[[xr.Dataset], Any]] | None = None,
