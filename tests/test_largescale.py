@@ -172,3 +172,43 @@ def test_memory_limit_is_named(monkeypatch):
     monkeypatch.setenv("RAILRIG_MEMORY_LIMIT", "lots")
     with pytest.raises(railrig.ModelError, match="RAILRIG_MEMORY_LIMIT"):
         ls.memory_limit()
+
+
+def _random_banded_equations(n: int, band: int, p: int, m: int,
+                             rng: np.random.Generator) -> ls.SecondOrder:
+    """SecondOrder equations with non-symmetric banded C and K (half-bandwidth ``band``,
+    diagonally dominant so that Z(s) is well conditioned), positive diagonal M, random
+    displacement/velocity/acceleration outputs and force inputs."""
+    import scipy.sparse as sp
+
+    def banded(scale):
+        diags = [rng.uniform(-1, 1, n - abs(d)) * scale for d in range(-band, band + 1)]
+        a = sp.diags(diags, list(range(-band, band + 1)), format="csc")
+        return (a + sp.identity(n, format="csc") * (2 * band + 2) * scale).tocsc()
+
+    M = sp.diags(rng.uniform(1.0, 3.0, n), format="csc")
+    C, K = banded(5.0), banded(1.0e4)
+    return ls.SecondOrder(M, C, K, rng.standard_normal((n, m)), np.zeros((n, m)),
+                          rng.standard_normal((p, n)), rng.standard_normal((p, n)),
+                          rng.standard_normal((p, n)), np.zeros((p, m)), np.zeros((p, m)),
+                          tuple(f"q{i}" for i in range(n)), tuple(f"u{j}" for j in range(m)),
+                          tuple(f"y{i}" for i in range(p)), ("N",) * m, ("m",) * p, "banded")
+
+
+@pytest.mark.parametrize("p, m", [(5, 2), (2, 5)])
+def test_banded_direct_solves_match_dense_solves_both_orientations(p, m):
+    # p < m takes the transposed solve Z(s)ᵀ W = Y(s)ᵀ; the matrices are not symmetric, so
+    # a wrong transpose of the band storage would show
+    eq = _random_banded_equations(60, 3, p, m, np.random.default_rng(11))
+    f = np.linspace(0.5, 30.0, 7)
+    out = ls.frequency_response(eq, f, method="direct")
+    assert out.method == "banded"
+    M, C, K = (a.toarray() for a in (eq.mass, eq.damping, eq.stiffness))
+    ref = np.empty((p, m, len(f)), dtype=complex)
+    for k, fk in enumerate(f):
+        s = 2j * np.pi * fk
+        ref[:, :, k] = (eq.output_q + s * eq.output_v + s * s * eq.output_a) @ np.linalg.solve(
+            s * s * M + s * C + K, eq.input_matrix)
+    # both are backward-stable LU solves of a diagonally dominant (condition ~10) Z(s):
+    # differences at rounding level ~1e-15; 1e-12 leaves a 100x margin
+    assert _rel(out.values, ref) < 1e-12

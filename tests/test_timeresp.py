@@ -309,3 +309,91 @@ def test_free_bodies_three_rigid_pairs_against_lsim():
     err = np.abs(ours - y).max(axis=0) / np.abs(y).max(axis=0)
     # displacements grow like t²: a lag of one step would show as ~2h/t = 1e-3
     assert err.max() < 1e-9
+
+
+def _extended_precision_foh(sys_, U, h):
+    """Outputs of the exact FOH recursion computed independently in extended precision
+    (numpy.longdouble, 64-bit significand on x86-64): the Van Loan block exponential of the
+    balanced realisation (an exact similarity by powers of two) by a 24-term Taylor series
+    after scaling to 1-norm ≤ 1/4 and squaring back, then the state recursion and
+    ``y = C x + D u``.  Neither the eigendecomposition nor scipy's expm is used."""
+    from railrig.analysis.numerics import balanced
+
+    ld = np.longdouble
+    bal = balanced(sys_)
+    n, m = bal.B.shape
+    blk = np.zeros((n + 2 * m, n + 2 * m), dtype=ld)
+    blk[:n, :n] = bal.A.astype(ld) * ld(h)
+    blk[:n, n:n + m] = bal.B.astype(ld) * ld(h)
+    blk[n:n + m, n + m:] = np.eye(m, dtype=ld)
+    squarings = max(0, int(np.ceil(np.log2(float(np.abs(blk).sum(axis=0).max()) / 0.25))))
+    X = blk / ld(2.0) ** squarings
+    E = np.eye(n + 2 * m, dtype=ld)
+    term = E.copy()
+    for k in range(1, 25):          # remainder ≤ (1/4)^25 / 25! ≈ 1e-40: far below 1e-19
+        term = term @ X / ld(k)
+        E = E + term
+    for _ in range(squarings):
+        E = E @ E
+    Phi, G0, G1 = E[:n, :n], E[:n, n:n + m], E[:n, n + m:]
+    U = np.asarray(U).astype(ld)
+    C, D = bal.C.astype(ld), bal.D.astype(ld)
+    x = np.zeros(n, dtype=ld)
+    Y = np.empty((len(U), C.shape[0]), dtype=ld)
+    for k in range(len(U)):
+        Y[k] = C @ x + D @ U[k]
+        if k + 1 < len(U):
+            x = Phi @ x + G0 @ U[k] + G1 @ (U[k + 1] - U[k])
+    return Y.astype(float)
+
+
+@pytest.mark.skipif(np.finfo(np.longdouble).eps > 1e-18,
+                    reason="needs an extended-precision numpy.longdouble (x86-64)")
+def test_hydraulic_stand_against_extended_precision_reference():
+    """The servo-hydraulic stand (128 states, |A| up to 4e12, a rigid-body Jordan pair):
+    simulate against an extended-precision recursion.  (scipy.signal.lsim on the unbalanced
+    matrices differs from this reference by 2e-5 of the peak; railrig by ~1e-9.)"""
+    sys_ = railrig.state_space(railrig.load_model("coach-hydraulic-stand"))
+    t = np.arange(0.0, 1.5, 0.001)
+    rng = np.random.default_rng(3)
+    U = np.column_stack([np.sin(2 * np.pi * (0.5 + 10 * rng.random()) * t + rng.random())
+                         for _ in sys_.inputs])
+    ref = _extended_precision_foh(sys_, U, 1e-3)
+    r = simulate(sys_, t, {name: U[:, j] for j, name in enumerate(sys_.inputs)})
+    ours = np.column_stack([r[o] for o in sys_.outputs])
+    units = list(sys_.output_units)
+    peak = np.abs(ref).max(axis=0)
+    for u in set(units):
+        cols = [k for k, v in enumerate(units) if v == u]
+        err = np.abs(ours[:, cols] - ref[:, cols]).max() / peak[cols].max()
+        # the modal route's rounding: n ε κ_max (128 · 2.2e-16 · κ ≤ 1e4 for the modes kept
+        # diagonal) ≈ 3e-10 of the largest output of a unit at most; measured ≤ 6e-11
+        assert err < 3e-9, u
+    live = peak > 1e-12 * peak.max()
+    own = np.abs(ours - ref).max(axis=0)[live] / peak[live]
+    # per output, relative to its own peak: measured ≤ 1.1e-9 (the longitudinal floor
+    # acceleration, 1/300 of the largest acceleration); the median rounding level 7e-12
+    assert own.max() < 1e-8
+    assert np.median(own) < 1e-10
+
+
+def test_small_output_keeps_the_mode_it_sees():
+    """Two uncoupled modes, one seen by an output 1e15 times larger than the other: the
+    pruning of invisible modes is per output, so the small output keeps its mode (a
+    threshold relative to the largest output over all of them dropped it)."""
+    from railrig.equations.statespace import StateSpace
+
+    A = np.array([[0.0, 1.0, 0, 0], [-100.0, -2.0, 0, 0], [0, 0, 0.0, 1.0],
+                  [0, 0, -400.0, -4.0]])
+    B = np.array([[0.0], [1.0], [0.0], [1.0]])
+    C = np.array([[1e15, 0, 0, 0], [0, 0, 1.0, 0]])
+    sys_ = StateSpace(A, B, C, np.zeros((2, 1)), ("x1", "v1", "x2", "v2"), ("F",),
+                      ("big", "small"), output_units=("m", "m"), input_units=("N",))
+    t = np.arange(0.0, 2.0, 0.001)
+    u = np.sin(2 * np.pi * 3.0 * t)
+    r = simulate(sys_, t, {"F": u})
+    _, y, _ = sps.lsim((A, B, C, np.zeros((2, 1))), u, t, interp=True)
+    for k, name in enumerate(("big", "small")):
+        # two well-conditioned, decoupled modes: both routes exact for FOH inputs, rounding
+        # ~1e-14 of each output's peak; 1e-10 leaves a wide margin (the dropped mode gave 1)
+        assert np.abs(r[name] - y[:, k]).max() < 1e-10 * np.abs(y[:, k]).max()

@@ -294,25 +294,52 @@ class _DynamicStiffness:
         if self.banded:
             kl = ku = self.kl
             rows = 2 * kl + ku + 1
-            self.bands = []
-            for a in (eq.mass, eq.damping, eq.stiffness):
-                c = a.tocsr()[self.perm][:, self.perm].tocoo()
-                ab = np.zeros((rows, n))
-                ab[kl + ku + c.row - c.col, c.col] = c.data
-                self.bands.append(ab)
+            # LAPACK band storage of M, C, K (rows kl … 2kl + ku; the first kl rows are the
+            # LU's fill space), Fortran order, and one complex work array that Z(s) is formed
+            # in for every frequency: no fresh allocation and no order conversion per solve
+            # (allocating and converting the (rows, n) temporaries cost more than gbsv itself
+            # on the 10⁴-DOF train, measured)
+            self.bands = [self._band(a, self.perm) for a in (eq.mass, eq.damping, eq.stiffness)]
+            self._bands_t: list[np.ndarray] | None = None
+            self._work = np.zeros((rows, n), dtype=complex, order="F")
+            self._tmp = np.empty((rows - kl, n), dtype=complex, order="F")
             self.factor_bytes = rows * n * 16
             self._gbsv = sla.get_lapack_funcs("gbsv", (np.zeros(1, complex),))
+
+    def _band(self, a, perm) -> np.ndarray:
+        """Rows kl … 2kl + ku of the LAPACK band storage of ``a[perm][:, perm]``, real."""
+        kl = ku = self.kl
+        c = a.tocsr()[perm][:, perm].tocoo()
+        ab = np.zeros((kl + ku + 1, a.shape[0]), order="F")
+        ab[ku + c.row - c.col, c.col] = c.data
+        return ab
+
+    def _form(self, s: complex, transpose: bool) -> np.ndarray:
+        """``Z(s)`` (or ``Z(s)ᵀ``) in band storage, in the work array."""
+        if transpose:
+            if self._bands_t is None:
+                eq = self.eq
+                self._bands_t = [self._band(a.T, self.perm)
+                                 for a in (eq.mass, eq.damping, eq.stiffness)]
+            abM, abC, abK = self._bands_t
+        else:
+            abM, abC, abK = self.bands
+        kl = self.kl
+        work, tmp = self._work, self._tmp
+        work[:kl] = 0.0
+        body = work[kl:]
+        np.multiply(abM, s * s, out=body)
+        np.multiply(abC, s, out=tmp)
+        body += tmp
+        body += abK
+        return work
 
     def solve(self, s: complex, rhs: np.ndarray, transpose: bool = False) -> np.ndarray:
         """``Z(s)⁻¹ rhs`` (or ``Z(s)⁻ᵀ rhs``), rhs (n, k)."""
         eq = self.eq
         if self.banded:
-            abM, abC, abK = self.bands
-            ab = (s * s) * abM + s * abC + abK
+            ab = self._form(s, transpose)
             kl = ku = self.kl
-            if transpose:
-                # the band of Zᵀ: row r ↔ 2kl + ku − r within the same storage (kl = ku)
-                ab = self._transpose_band(ab)
             b = np.asarray(rhs, dtype=complex)[self.perm]
             _, _, x, info = self._gbsv(kl, ku, ab, b, overwrite_ab=True, overwrite_b=True)
             if info != 0:
@@ -325,20 +352,6 @@ class _DynamicStiffness:
         lu = spl.splu(Z, permc_spec="MMD_AT_PLUS_A")
         self.factor_bytes = (lu.L.nnz + lu.U.nnz) * 16
         return lu.solve(np.asarray(rhs, dtype=complex), trans="T" if transpose else "N")
-
-    def _transpose_band(self, ab: np.ndarray) -> np.ndarray:
-        kl = ku = self.kl
-        n = ab.shape[1]
-        out = np.zeros_like(ab)
-        for d in range(-kl, ku + 1):              # diagonal d: entries a[i, i + d]
-            r = kl + ku - d                       # its storage row (a[i, j] at kl + ku + i − j)
-            rt = kl + ku + d                      # the storage row of diagonal −d
-            if d >= 0:
-                # a[i, i+d] stored at column i+d; in Aᵀ it is entry [i+d, i], column i
-                out[rt, :n - d] = ab[r, d:]
-            else:
-                out[rt, -d:] = ab[r, :n + d]
-        return out
 
 
 def _direct(eq: SecondOrder, Z: _DynamicStiffness, s: np.ndarray) -> np.ndarray:

@@ -331,12 +331,17 @@ class ModalRecursion:
         keep = lamd.imag >= 0  # LAPACK returns conjugate pairs with conjugate vectors
         # modes that the inputs cannot excite or the outputs cannot see (symmetry: vertical
         # actuators and lateral modes) contribute at most |w_i B| |C v_i| / |Re λ_i| to the
-        # output; drop those below 1e-13 of the largest such bound (rounding level)
+        # output; drop those below 1e-13 of the largest such bound (rounding level) on every
+        # output.  Per output: outputs of different units and scales (accelerations of
+        # 1e4 m/s², currents of 1 A) share the modes, and a mode negligible next to the
+        # largest output can carry all of a small one
         wb = np.abs(Wd @ bal.B).max(axis=1) if bal.B.size else np.zeros(len(lamd))
-        cv = np.abs(bal.C[oo] @ Vd).max(axis=0) if len(oo) else np.zeros(len(lamd))
+        cv = np.abs(bal.C[oo] @ Vd) if len(oo) else np.zeros((0, len(lamd)))
         with np.errstate(divide="ignore"):
-            bound = wb * cv / np.maximum(np.abs(lamd.real), 1e-300 + 1e-12 * np.abs(lamd))
-        keep &= bound >= 1e-13 * np.max(bound, initial=0.0)
+            bound = (wb / np.maximum(np.abs(lamd.real), 1e-300 + 1e-12 * np.abs(lamd)))[
+                None, :] * cv                                               # (p, modes)
+        top = bound.max(axis=1, initial=0.0)[:, None]
+        keep &= np.any((bound >= 1e-13 * top) & (top > 0), axis=0)
         self.n_pruned = int(np.sum(lamd.imag >= 0) - np.sum(keep))
         weight = np.where(lamd[keep].imag > 0, 2.0, 1.0)
         self.lam = lamd[keep]
