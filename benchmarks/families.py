@@ -66,21 +66,33 @@ def cases(sizes):
 
 
 def time_row(sys_, steps):
+    """(railrig s, faster peer s, railrig's error) for a 10⁶-step FOH response to random sines
+    on every input.
+
+    The peers are given the balanced realisation ``(S⁻¹AS, S⁻¹B, CS, D)`` (S a diagonal of
+    powers of two, railrig.analysis.numerics.balanced: an exact similarity, the same response):
+    on the unbalanced servo-hydraulic stand (|A| up to 4e12) lsim's matrix exponential loses
+    2e-5 of the peak, which an extended-precision recursion shows (tests/test_timeresp.py);
+    balancing does not change the peers' cost (dense matrices of the same size).  The error is
+    railrig's largest difference from that lsim, per output relative to its peak."""
+    from railrig.analysis.numerics import balanced
+
     t = np.arange(steps) * 1e-3
     rng = np.random.default_rng(3)
     U = np.column_stack([np.sin(2 * np.pi * (0.5 + 10 * rng.random()) * t + rng.random())
                          for _ in sys_.inputs])
     arrays = {name: U[:, j] for j, name in enumerate(sys_.inputs)}
+    bal = balanced(sys_)
     simulate(sys_, t[:2000], {k: v[:2000] for k, v in arrays.items()})      # warm-up
     t0 = time.perf_counter()
     ours = simulate(sys_, t, arrays, method="foh")
     t_rr = time.perf_counter() - t0
     Y = np.column_stack([ours[o] for o in sys_.outputs])
     t0 = time.perf_counter()
-    _, y_l, _ = sps.lsim((sys_.A, sys_.B, sys_.C, sys_.D), U, t, interp=True)
+    _, y_l, _ = sps.lsim((bal.A, bal.B, bal.C, bal.D), U, t, interp=True)
     t_l = time.perf_counter() - t0
     t0 = time.perf_counter()
-    control.forced_response(control.ss(sys_.A, sys_.B, sys_.C, sys_.D), t, U.T)
+    control.forced_response(control.ss(bal.A, bal.B, bal.C, bal.D), t, U.T)
     t_c = time.perf_counter() - t0
     peak = np.abs(y_l).max(axis=0)
     live = peak > 1e-12 * peak.max()

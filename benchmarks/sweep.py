@@ -11,7 +11,8 @@ mass of ``coach-on-stand`` (84 states), for
 run serially in this process and on an in-process Dask LocalCluster with 1, 2 and 4 worker
 processes (one thread each; with 4 workers on a 2-core machine the processes share the cores,
 so 4 workers can at best match 2).  The cluster start-up is timed separately (it is paid once per
-session); the throughput is measured on a started, warmed-up cluster.  The ratios are printed,
+session); the throughput is measured on a started cluster after a warm-up sweep of one chunk
+per worker (and, serially, one chunk in this process).  The ratios are printed,
 and whether the distributed results are identical to the serial ones.
 
 Run: ``.venv/bin/python benchmarks/sweep.py [N_CASES]``.  The machine's load average is printed
@@ -43,6 +44,8 @@ def main(n_cases: int = 240) -> None:
     rates: dict[tuple[str, str], float] = {}
     results: dict[tuple[str, str], np.ndarray] = {}
     for name, analysis in analyses:
+        sweep.run_sweep(model, cases[:20], analysis, mode="factor", chunk_size=20,
+                        scheduler="serial", progress=False)                    # warm-up
         res = sweep.run_sweep(model, cases, analysis, mode="factor", chunk_size=20,
                               scheduler="serial", progress=False)
         rates[(name, "serial")] = n_cases / res.elapsed_s
@@ -57,6 +60,10 @@ def main(n_cases: int = 240) -> None:
               f"{time.perf_counter() - t0:.1f} s")
         label = f"{n_workers} worker{'s' if n_workers > 1 else ''}"
         for name, analysis in analyses:
+            # warm-up: one chunk per worker, so that every worker has loaded the model and
+            # run the analysis once (first-call imports, caches) before the timed sweep
+            sweep.run_sweep(model, cases[:20 * n_workers], analysis, mode="factor",
+                            chunk_size=20, scheduler=client, progress=False)
             res = sweep.run_sweep(model, cases, analysis, mode="factor", chunk_size=20,
                                   scheduler=client, progress=False)
             rates[(name, label)] = n_cases / res.elapsed_s
@@ -65,7 +72,8 @@ def main(n_cases: int = 240) -> None:
         cluster.close()
     for name, _ in analyses:
         for label in ("serial", "1 worker", "2 workers", "4 workers"):
-            print(f"  {name:24s} {label:10s} {rates[(name, label)]:8.1f} cases/s")
+            print(f"  {name:24s} {label:10s} {rates[(name, label)]:8.1f} cases/s "
+                  f"{rates[(name, label)] / 20:6.2f} tasks/s (one task: a chunk of 20 cases)")
         same = all(np.array_equal(results[(name, "serial")], results[(name, lb)],
                                   equal_nan=True)
                    for lb in ("1 worker", "2 workers", "4 workers"))
@@ -76,7 +84,8 @@ def main(n_cases: int = 240) -> None:
               f" distributed results identical to serial: {same}")
     r = rates[("modal_summary (batched)", "serial")] / rates[("modal_frequencies", "serial")]
     print(f"  batched eigenvalues / one modal_analysis per case (serial): {r:.2f}x")
+    print(f"load average {os.getloadavg()[0]:.1f} at the end")
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 240)
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 480)

@@ -212,3 +212,23 @@ def test_banded_direct_solves_match_dense_solves_both_orientations(p, m):
     # both are backward-stable LU solves of a diagonally dominant (condition ~10) Z(s):
     # differences at rounding level ~1e-15; 1e-12 leaves a 100x margin
     assert _rel(out.values, ref) < 1e-12
+
+
+def test_auto_with_modes_short_of_the_band_says_so_and_stays_accurate():
+    """10 modes of a 100-DOF chain reach a few Hz of a 0.1–30 Hz band: the automatic choice
+    either computes more modes or solves the frequencies beyond their reach directly (by
+    the measured costs, so either may run here), says which in route_reason, and meets
+    the accuracy target either way."""
+    model = _chain(50, np.random.default_rng(3))
+    f = np.linspace(0.1, 30.0, 120)
+    ref = frequency_response(model, f, method="direct").values
+    out = ls.frequency_response(model, f, method="auto", n_modes=10)
+    reason = out.attrs["route_reason"]
+    if out.method.startswith("modal"):
+        assert "modes reach" in reason
+        assert ("more modes computed" in reason) != ("direct solves taken" in reason)
+        if "direct solves taken" in reason:
+            assert out.attrs["n_direct"] > 0
+    # truncated frequencies meet tol = 1e-9 by their estimate (which bounds the error, see
+    # the test above); the others are backward-stable direct solves (~1e-12)
+    assert _rel(out.values, ref) < 1e-8

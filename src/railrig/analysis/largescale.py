@@ -71,7 +71,11 @@ Sparse direct solves
     inputs): a banded LU (LAPACK gbsv, partial pivoting) after reverse Cuthill–McKee
     reordering when the half-bandwidth stays ≤ ``BAND_LIMIT`` (a train numbered along its
     length), else SuperLU.  ``method="auto"`` times one factorisation and one solve and takes
-    the cheaper of ``F`` direct solves and the eigensolver plus truncation.
+    the cheaper of ``F`` direct solves and the eigensolver plus truncation; when the modes
+    found reach only part of the band, the count needed to cover it (``N ∝ r^α`` fitted to
+    the modes found, with a 1.5× margin) and its cost (the measured eigensolver time × the
+    square of the count ratio, Arnoldi's orthogonalisation) are weighed against direct
+    solves of the frequencies beyond their reach.
 
 Time responses (:func:`simulate`)
     Modal coordinates ``z_k' = λ_k z_k + ψ_kᵀ P u / a_k`` of the retained modes, each exactly
@@ -354,6 +358,36 @@ class _DynamicStiffness:
         return lu.solve(np.asarray(rhs, dtype=complex), trans="T" if transpose else "N")
 
 
+def _solve_time(Z: _DynamicStiffness, eq: SecondOrder, s: np.ndarray) -> float:
+    """Seconds of one direct solve at the highest of the frequencies ``s`` (timed once)."""
+    sk = s[int(np.argmax(np.abs(s)))]
+    t0 = time.perf_counter()
+    Z.solve(sk, np.ones((eq.n_dofs, min(len(eq.outputs), len(eq.inputs)))))
+    return time.perf_counter() - t0
+
+
+def _modes_to_cover(modes: LowModes, radius: float) -> tuple[int, float]:
+    """(number of modes extrapolated to reach ``radius`` (1/s) from σ, estimated seconds).
+
+    The counting function of the modes found, ``N(r) = #{k : |λ_k − σ| ≤ r}``, is fitted as
+    ``N ∝ r^α`` over its upper half (least squares in logarithms, α ≥ 1/2) and extrapolated;
+    the time is the measured eigensolver time scaled by the square of the count ratio."""
+    r = np.sort(np.abs(modes.eigenvalues - modes.shift))
+    k = len(r)
+    counts = np.arange(1, k + 1, dtype=float)
+    upper = slice(k // 2, k)
+    rr, cc = r[upper], counts[upper]
+    ok = rr > 0
+    alpha = 1.0
+    if ok.sum() >= 2 and np.ptp(np.log(rr[ok])) > 0:
+        alpha = float(np.polyfit(np.log(rr[ok]), np.log(cc[ok]), 1)[0])
+    alpha = max(alpha, 0.5)
+    need = int(np.ceil(k * (radius / max(r[-1], 1e-300)) ** alpha)) if r[-1] < radius else k
+    need = int(min(max(need, k), 1 << 30))
+    t_eig = float(modes.attrs.get("seconds", 0.0))
+    return need, t_eig * (need / max(k, 1)) ** 2
+
+
 def _direct(eq: SecondOrder, Z: _DynamicStiffness, s: np.ndarray) -> np.ndarray:
     """(p, m, F) by one sparse solve per frequency."""
     p, m = len(eq.outputs), len(eq.inputs)
@@ -631,7 +665,10 @@ def frequency_response(system: Model | SecondOrder, frequency, *,
         ``"direct"``: one sparse solve per frequency; ``"modal"``: the ``n_modes`` modes
         nearest σ with the static residual, frequencies where the error estimate exceeds
         ``tol`` (relative to each output's largest |H|) solved directly; ``"auto"``: the
-        cheaper of the two by one timed factorisation.
+        cheaper of the two by one timed factorisation, and when the ``n_modes`` modes reach
+        only part of the band, either more modes (count extrapolated from those found,
+        cost from the measured eigensolver time) or direct solves beyond their reach,
+        whichever is estimated cheaper (``attrs["route_reason"]`` says which and why).
     tol : float
         Accuracy target of the modal route, relative.
     modes : LowModes, optional
@@ -656,21 +693,24 @@ def frequency_response(system: Model | SecondOrder, frequency, *,
     Z = _DynamicStiffness(eq)
     p, m = len(eq.outputs), len(eq.inputs)
     reason = f"method={method!r} requested"
+    method_requested_auto = method == "auto"
     if method == "auto":
         if modes is not None:
             method, reason = "modal", "modes given"
         else:
             i_top = int(np.argmax(np.abs(s)))
+            rhs = np.ones((eq.n_dofs, min(p, m)))
+            Z.solve(s[i_top], rhs)                    # first call: lazy set-up, not timed
             t1 = time.perf_counter()
-            Z.solve(s[i_top], np.ones((eq.n_dofs, min(p, m))))
-            t_direct = (time.perf_counter() - t1) * F
+            Z.solve(s[i_top], rhs)
+            t_solve = time.perf_counter() - t1
+            t_direct = t_solve * F
             # ARPACK: about 3 ncv operator applications after one real factorisation; an
             # application is a pair of real triangular solves, taken as 0.3 of the timed
             # complex factorisation + solve; then a (k, p·m, F) product.  Frequencies the
             # truncation cannot cover fall back to direct solves, so the modal route costs at
             # most this plus the direct route.
             ncv = max(2 * n_modes + 1, 20)
-            t_solve = t_direct / F
             t_modal = t_solve * (1 + 3 * ncv * 0.3) + 8.0 * n_modes * p * m * F / gemm_rate()
             method = "direct" if t_direct <= t_modal else "modal"
             reason = (f"estimated direct {t_direct:.3g} s ({'banded' if Z.banded else 'SuperLU'}"
@@ -682,7 +722,28 @@ def frequency_response(system: Model | SecondOrder, frequency, *,
         attrs["n_direct"] = F
         mem = eq.matrix_bytes() + Z.factor_bytes
     else:
-        modes = modes if modes is not None else lowest_modes(eq, n_modes)
+        given = modes is not None
+        modes = modes if given else lowest_modes(eq, n_modes)
+        # frequencies beyond the modes' reach (|s − σ| ≥ ρ) are solved directly.  When the
+        # modes reach only part of the band, the measured eigensolver time decides whether
+        # more modes are worth it: the count to reach the band top with a 1.5× margin is
+        # extrapolated from the modes found (count ∝ |λ|^α, α fitted to them), and Arnoldi's
+        # cost grows as the square of the count (orthogonalisation against ncv ≈ 2k vectors)
+        reach = modes.radius
+        outside = np.abs(s - modes.shift) >= reach
+        if method_requested_auto and not given and outside.any():
+            k_more, t_more = _modes_to_cover(modes, 1.5 * float(np.abs(s).max()))
+            t_rest = _solve_time(Z, eq, s[outside]) * int(outside.sum())
+            note = (f"; the {len(modes.eigenvalues)} modes reach {reach / (2 * np.pi):.3g} Hz, "
+                    f"{int(outside.sum())} of {F} frequencies beyond: direct solves there "
+                    f"(~{t_rest:.3g} s) against ~{k_more} modes to cover the band "
+                    f"(~{t_more:.3g} s)")
+            if t_more < t_rest and k_more < 2 * eq.n_dofs - 2:
+                modes = lowest_modes(eq, k_more, shift=modes.shift)
+                note += ": more modes computed"
+            else:
+                note += ": direct solves taken"
+            attrs["route_reason"] = reason + note
         tr = ModalTruncation(eq, modes)
         h, est = tr.evaluate(s)
         scale = np.abs(h).max(axis=(1, 2), keepdims=True)
