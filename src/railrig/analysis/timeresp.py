@@ -515,13 +515,13 @@ def _dataset(sys_, oo, names, tt, Y, X, method, h, transposed=False) -> xr.Datas
     return ds
 
 
-def _run(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_states):
+def _run(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_states, out=None):
     """Yield (time (L,), outputs (L, p), states (L, n) or None) chunk by chunk.
 
     The products here are skinny (chunk × tens); BLAS threads only contend for them, so each
     chunk is computed with one BLAS thread (measured 1.5–2× faster on 2 busy cores); the limit
     is lifted again before every ``yield``, so the caller's code is not affected."""
-    gen = _run_chunks(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_states)
+    gen = _run_chunks(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_states, out)
     while True:
         with one_thread():
             try:
@@ -531,7 +531,10 @@ def _run(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_states):
         yield item
 
 
-def _run_chunks(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_states):
+def _run_chunks(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_states, out=None):
+    """See :func:`_run`; with ``out`` (p, n_steps) the outputs of every chunk are written into
+    its columns directly (the yielded array is that view), so the whole record is not copied
+    once more afterwards."""
     n, m = sys_.B.shape
     x = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float).ravel()
     if x.shape != (n,):
@@ -571,6 +574,9 @@ def _run_chunks(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_state
             if x_next is not None:
                 x = x_next
             Yt = C @ X.T
+            if out is not None:
+                out[:, a:b] = Yt
+                Yt = out[:, a:b]
         else:
             # [u_k, u_{k+1} − u_k] of the driven inputs only (the others are zero); the
             # difference is unused at the very last sample of the record
@@ -596,10 +602,11 @@ def _run_chunks(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_state
                         Rr[k - a - 1] += dxi
             z0 = z
             Ynext, z = rec.scan(z, R)                  # Ynext_k = z_{k+1}
-            Yt = np.empty((len(oo), L))
+            Yt = np.empty((len(oo), L)) if out is None else out[:, a:b]
             Yt[:, 0] = CVri_T @ np.column_stack([z0.real, z0.imag]).ravel()
             if L > 1:
-                Yt[:, 1:] = CVri_T @ Ynext[:L - 1].view(float).T
+                # the GEMM writes into the result's columns (a strided view BLAS takes as is)
+                np.matmul(CVri_T, Ynext[:L - 1].view(float).T, out=Yt[:, 1:])
             if rec.q:
                 Xi, xi = rec.run_block(xi, Rr, L)       # ξ_0 … ξ_{L−1} of the chunk, ξ_L
                 Yt += rec.Cr @ Xi.T
@@ -657,14 +664,14 @@ def simulate(system: StateSpace | Model, time,
     # no transposed copy of the whole record afterwards
     Yt = np.empty((len(oo), len(t)))
     X = None
-    pos = 0
+    finite = True
     for _, Y, Xc in _run(sys_, h, len(t), sources, x0, float(t[0]), method, oo,
-                         _CHUNK if not states else max(_CHUNK, len(t)), want_states=states):
-        Yt[:, pos:pos + Y.shape[1]] = Y
-        pos += Y.shape[1]
+                         _CHUNK if not states else max(_CHUNK, len(t)), want_states=states,
+                         out=Yt):
+        finite = finite and bool(np.isfinite(Y).all())     # per chunk, while in cache
         if states:
             X = Xc
-    if not np.all(np.isfinite(Yt)):
+    if not finite:
         raise AnalysisError(f"system '{sys_.name}': the response overflowed (unstable system "
                             "over this duration)")
     names = [sys_.outputs[o] for o in oo]
