@@ -106,8 +106,9 @@ def main() -> None:
                     help="approximate state counts, comma-separated")
     ap.add_argument("--repeat", type=int, default=3, help="runs per timing (median)")
     ap.add_argument("--steps", type=int, default=1_000_000, help="time-response steps")
-    ap.add_argument("--time-states", type=int, default=100,
-                    help="time responses for rows up to this many states")
+    ap.add_argument("--time-states", type=int, default=130,
+                    help="time responses for rows up to this many states (130: the "
+                         "coach rows, the hydraulic stand included)")
     ap.add_argument("--only", default="", help="run only families containing this text")
     args = ap.parse_args()
     sizes = [int(x) for x in args.sizes.split(",") if x]

@@ -397,3 +397,24 @@ def test_small_output_keeps_the_mode_it_sees():
         # two well-conditioned, decoupled modes: both routes exact for FOH inputs, rounding
         # ~1e-14 of each output's peak; 1e-10 leaves a wide margin (the dropped mode gave 1)
         assert np.abs(r[name] - y[:, k]).max() < 1e-10 * np.abs(y[:, k]).max()
+
+
+@pytest.mark.parametrize("name", ["coach-on-stand", "coach-hydraulic-stand"])
+def test_output_thread_gives_the_same_record(monkeypatch, name):
+    """The output stage in a second thread (two chunks in flight) and inline: the same
+    operations on the same operands, so the records must be identical bit for bit, over
+    several chunks (40 000 samples, chunks of 16 384) with D feed-through and the split-off
+    rigid-body block."""
+    import railrig.analysis.timeresp as tr
+
+    sys_ = railrig.state_space(railrig.load_model(name))
+    t = np.arange(40_000) * 1e-3
+    rng = np.random.default_rng(5)
+    inputs = {n: np.sin(2 * np.pi * (0.5 + 10 * rng.random()) * t + rng.random())
+              for n in sys_.inputs}
+    monkeypatch.setattr(tr, "OUTPUT_THREAD", True)
+    threaded = simulate(sys_, t, inputs)
+    monkeypatch.setattr(tr, "OUTPUT_THREAD", False)
+    inline = simulate(sys_, t, inputs)
+    for o in sys_.outputs:
+        assert np.array_equal(threaded[o], inline[o]), o

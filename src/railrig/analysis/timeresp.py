@@ -37,6 +37,7 @@ from __future__ import annotations
 import os
 import warnings
 from collections.abc import Iterator, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,6 +57,11 @@ __all__ = [
     "initial_condition", "mode_initial_condition", "discrete_frequency_response", "modal_gains",
 ]
 
+#: Whether the output stage of :func:`simulate` runs in a second thread (default: on machines
+#: with two cores or more, unless the environment variable ``RAILRIG_SIMULATE_THREADS`` is
+#: ``1``); the results are the same either way, operation for operation
+OUTPUT_THREAD = (os.cpu_count() or 1) > 1 and os.environ.get("RAILRIG_SIMULATE_THREADS",
+                                                              "") != "1"
 MODAL_COND_LIMIT = 1.0e6  # cond(V) above which the dense recursion is used (see frequency.py)
 _CHUNK = 1 << 14  # samples per chunk: the scan arrays stay cache-sized (measured 1.6x vs 2^16)
 
@@ -531,10 +537,15 @@ def _run(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_states, out=
         yield item
 
 
-def _run_chunks(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_states, out=None):
+def _run_chunks(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_states, out=None,
+                submit=None):
     """See :func:`_run`; with ``out`` (p, n_steps) the outputs of every chunk are written into
     its columns directly (the yielded array is that view), so the whole record is not copied
-    once more afterwards."""
+    once more afterwards.  With ``submit`` (a callable taking a function of no arguments that
+    returns whether the chunk's outputs are finite) the output stage of the modal route — the
+    GEMM of the modal coordinates, the split-off block's and the feed-through terms — is
+    handed to it (another thread) while the scan of the next chunk runs; the yielded array
+    is then complete only once that function has run."""
     n, m = sys_.B.shape
     x = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float).ravel()
     if x.shape != (n,):
@@ -602,19 +613,55 @@ def _run_chunks(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_state
                         Rr[k - a - 1] += dxi
             z0 = z
             Ynext, z = rec.scan(z, R)                  # Ynext_k = z_{k+1}
-            Yt = np.empty((len(oo), L)) if out is None else out[:, a:b]
-            Yt[:, 0] = CVri_T @ np.column_stack([z0.real, z0.imag]).ravel()
-            if L > 1:
-                # the GEMM writes into the result's columns (a strided view BLAS takes as is)
-                np.matmul(CVri_T, Ynext[:L - 1].view(float).T, out=Yt[:, 1:])
+            Xi = None
             if rec.q:
                 Xi, xi = rec.run_block(xi, Rr, L)       # ξ_0 … ξ_{L−1} of the chunk, ξ_L
-                Yt += rec.Cr @ Xi.T
+            Yt = np.empty((len(oo), L)) if out is None else out[:, a:b]
+            stage = _OutputStage(Yt, CVri_T, z0, Ynext, L, rec.Cr if rec.q else None, Xi,
+                                 D if has_d else None, D1 if need_rate else None, U, dU)
+            if submit is not None:
+                submit(stage)
+            else:
+                stage()
+            yield tt[:L], Yt, X
+            continue
         if has_d:
             Yt += D @ U[:L].T
         if need_rate:
             Yt += D1 @ dU[:L].T
         yield tt[:L], Yt, X
+
+
+@dataclass(frozen=True, eq=False)
+class _OutputStage:
+    """The outputs of one chunk of the modal route from its modal coordinates, written into
+    ``Yt``; calling it returns whether they are all finite."""
+
+    Yt: np.ndarray
+    CVri_T: np.ndarray
+    z0: np.ndarray
+    Ynext: np.ndarray
+    L: int
+    Cr: np.ndarray | None
+    Xi: np.ndarray | None
+    D: np.ndarray | None
+    D1: np.ndarray | None
+    U: np.ndarray
+    dU: np.ndarray | None
+
+    def __call__(self) -> bool:
+        Yt, L = self.Yt, self.L
+        Yt[:, 0] = self.CVri_T @ np.column_stack([self.z0.real, self.z0.imag]).ravel()
+        if L > 1:
+            # the GEMM writes into the result's columns (a strided view BLAS takes as is)
+            np.matmul(self.CVri_T, self.Ynext[:L - 1].view(float).T, out=Yt[:, 1:])
+        if self.Cr is not None:
+            Yt += self.Cr @ self.Xi.T
+        if self.D is not None:
+            Yt += self.D @ self.U[:L].T
+        if self.D1 is not None:
+            Yt += self.D1 @ self.dU[:L].T
+        return bool(np.isfinite(Yt).all())
 
 
 def simulate(system: StateSpace | Model, time,
@@ -650,7 +697,9 @@ def simulate(system: StateSpace | Model, time,
     Notes
     -----
     Rate feed-through ``D1 u'`` uses the analytic derivative of the signal where available,
-    else the central difference (see the module docstring).
+    else the central difference (see the module docstring).  On two cores or more the output
+    products of one chunk of samples run in a second thread while the next chunk is scanned
+    (:data:`OUTPUT_THREAD`); the record is the same either way.
     """
     sys_ = as_system(system)
     t, h = _time_grid(time)
@@ -665,12 +714,26 @@ def simulate(system: StateSpace | Model, time,
     Yt = np.empty((len(oo), len(t)))
     X = None
     finite = True
-    for _, Y, Xc in _run(sys_, h, len(t), sources, x0, float(t[0]), method, oo,
-                         _CHUNK if not states else max(_CHUNK, len(t)), want_states=states,
-                         out=Yt):
-        finite = finite and bool(np.isfinite(Y).all())     # per chunk, while in cache
-        if states:
-            X = Xc
+    pending: list = []
+    # two threads when there are two cores: the output GEMM of a chunk runs while the scan
+    # of the next one does (both release the GIL inside numpy and BLAS); one BLAS thread
+    # each for the whole run (see _run), and at most two chunks in flight
+    with one_thread(), ThreadPoolExecutor(1) as pool:
+        def submit(stage):
+            if len(pending) >= 2:
+                pending[-2].result()
+            pending.append(pool.submit(stage))
+
+        for _, Y, Xc in _run_chunks(sys_, h, len(t), sources, x0, float(t[0]), method, oo,
+                                    _CHUNK if not states else max(_CHUNK, len(t)),
+                                    want_states=states, out=Yt,
+                                    submit=submit if OUTPUT_THREAD else None):
+            if states:
+                X = Xc
+                finite = finite and bool(np.isfinite(Y).all())
+            elif not OUTPUT_THREAD:
+                finite = finite and bool(np.isfinite(Y).all())  # per chunk, while in cache
+        finite = all([f.result() for f in pending]) and finite
     if not finite:
         raise AnalysisError(f"system '{sys_.name}': the response overflowed (unstable system "
                             "over this duration)")
