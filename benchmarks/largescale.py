@@ -8,6 +8,9 @@ banded LU or modal truncation of the FRF) of the n × n dynamic stiffness at 5 f
 dense reference is out of reach at this size (one dense 10⁴ × 10⁴ complex solve is ~10¹³
 operations, and the dense state-space route needs more memory than the limit reports).
 
+Time response: a smooth force pulse through ``largescale.simulate`` (the modes above plus the
+static residual) against Newmark's average-acceleration rule on the full sparse equations.
+
 Run: ``.venv/bin/python benchmarks/largescale.py [--coaches 10 --segments 162]``.
 """
 
@@ -28,6 +31,7 @@ def main() -> None:
     ap.add_argument("--segments", type=int, default=162)
     ap.add_argument("--modes", type=int, default=50)
     ap.add_argument("--frequencies", type=int, default=2000)
+    ap.add_argument("--steps", type=int, default=12_000, help="time-response steps of 1 ms")
     args = ap.parse_args()
     t0 = time.perf_counter()
     model = train_model(args.coaches, args.segments)
@@ -70,6 +74,62 @@ def main() -> None:
         H = (eq.output_q + s * eq.output_v + s * s * eq.output_a) @ X
         worst = max(worst, float(np.max(np.abs(H - frf.values[:, :, k]) / scale[:, None])))
     print(f"  FRF vs SuperLU solves at 5 frequencies: max relative difference {worst:.1e}")
+    by_f = a.get("error_estimate_by_frequency")
+    if by_f is not None:
+        trunc = ~np.isnan(by_f)
+        print(f"  per-frequency error estimate: {int(trunc.sum())} frequencies by truncation "
+              f"(largest estimate {np.nanmax(by_f) if trunc.any() else float('nan'):.1e}), "
+              f"{int((~trunc).sum())} solved directly")
+    time_response(eq, modes, args.steps)
+
+
+def time_response(eq, modes, steps: int) -> None:
+    """The train's response to a smooth force pulse (sin² over 10 s, content below 0.2 Hz, so
+    within the modes' reach) by ``largescale.simulate`` on the modes found plus the static
+    residual, against an independent route: Newmark's average-acceleration rule (trapezoidal,
+    β = 1/4, γ = 1/2; Newmark, J. Eng. Mech. Div. ASCE 85 (1959) 67–94) on the full sparse
+    equations, one SuperLU factorisation of ``K + (2/h) C + (4/h²) M`` and one solve per
+    step.  The two differ by the truncation (mode acceleration) and by the trapezoidal rule's
+    O((ωh)²/12) phase error; the difference is reported, not attributed to either."""
+    import scipy.sparse.linalg as spl
+
+    h = 1e-3
+    t = np.arange(steps) * h
+    T = 10.0
+    force = 1.0e4 * np.where(t < T, np.sin(np.pi * t / T) ** 2, 0.0)
+    name = eq.inputs[0]
+    t0 = time.perf_counter()
+    out = ls.simulate(eq, t, {name: force}, modes=modes)
+    t_rr = time.perf_counter() - t0
+    y = np.column_stack([out[o] for o in eq.outputs])
+    M, C, K = eq.mass, eq.damping, eq.stiffness
+    P = eq.input_matrix[:, 0]
+    t0 = time.perf_counter()
+    lu = spl.splu((K + (2 / h) * C + (4 / h ** 2) * M).tocsc())
+    lu_m = spl.splu(M.tocsc())
+    n = eq.n_dofs
+    q, v = np.zeros(n), np.zeros(n)
+    acc = lu_m.solve(P * force[0] - C @ v - K @ q)
+    Yq, Yv, Ya = eq.output_q, eq.output_v, eq.output_a
+    ref = np.empty_like(y)
+    ref[0] = Yq @ q + Yv @ v + Ya @ acc
+    for k in range(1, steps):
+        # q_{k+1} from K_eff q_{k+1} = P u_{k+1} + M (4/h² q + 4/h v + a) + C (2/h q + v)
+        rhs = P * force[k] + M @ ((4 / h ** 2) * q + (4 / h) * v + acc) + C @ ((2 / h) * q + v)
+        q_new = lu.solve(rhs)
+        v_new = (2 / h) * (q_new - q) - v
+        acc = (4 / h ** 2) * (q_new - q) - (4 / h) * v - acc
+        q, v = q_new, v_new
+        ref[k] = Yq @ q + Yv @ v + Ya @ acc
+    t_nm = time.perf_counter() - t0
+    peak = np.abs(ref).max(axis=0)
+    live = peak > 1e-12 * peak.max()
+    diff = np.abs(y - ref).max(axis=0)[live] / peak[live]
+    print(f"  time response, {steps} steps of {h:g} s, force pulse on '{name}': "
+          f"largescale.simulate ({out.data.attrs['n_modes']} modes + static residual) "
+          f"{t_rr:.2f} s, memory {out.data.attrs['memory_bytes'] / 2**20:.1f} MiB; Newmark "
+          f"(trapezoidal, sparse LU) {t_nm:.2f} s; largest difference per output relative "
+          f"to its peak {diff.max():.1e} (median {np.median(diff):.1e})")
 
 
 if __name__ == "__main__":

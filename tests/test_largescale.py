@@ -123,6 +123,16 @@ def test_modal_truncation_estimate_bounds_true_error():
     assert _rel(out.values, ref) < 1e-6
     assert 0 < out.attrs["n_direct"] < len(f)
     assert out.attrs["error_estimate"] <= 1e-6
+    # the per-frequency estimate: NaN exactly where a frequency was solved directly, else
+    # within the tolerance, and it bounds the true error there (as above, 1e-12 floor)
+    by_f = out.attrs["error_estimate_by_frequency"]
+    assert by_f.shape == f.shape
+    assert int(np.isnan(by_f).sum()) == out.attrs["n_direct"]
+    truncated = ~np.isnan(by_f)
+    assert np.all(by_f[truncated] <= 1e-6)
+    scale = np.abs(ref).max(axis=(1, 2))
+    true = np.max(np.abs(out.values - ref) / scale[:, None, None], axis=(0, 1))
+    assert np.all(true[truncated] <= by_f[truncated] + 1e-12)
 
 
 def test_large_simulate_matches_lsim():

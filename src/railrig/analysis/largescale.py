@@ -679,6 +679,8 @@ def frequency_response(system: Model | SecondOrder, frequency, *,
     FrequencyResponse
         ``attrs``: ``method``, ``route_reason``, ``n_direct`` (frequencies solved directly),
         ``error_estimate`` (largest estimated relative error of the truncated frequencies),
+        ``error_estimate_by_frequency`` (modal route: the estimate at every frequency,
+        relative to each output's largest |H|; NaN where the frequency was solved directly),
         ``memory_bytes``, ``peak_rss_bytes``, ``seconds``.
     """
     t0 = time.perf_counter()
@@ -755,6 +757,9 @@ def frequency_response(system: Model | SecondOrder, frequency, *,
         good = np.setdiff1d(np.arange(F), bad)
         attrs["n_direct"] = int(len(bad))
         attrs["error_estimate"] = float(np.max(rel[good], initial=0.0))
+        by_f = rel.astype(float).copy()
+        by_f[bad] = np.nan
+        attrs["error_estimate_by_frequency"] = by_f
         attrs["n_modes"] = len(modes.eigenvalues)
         used = "modal-truncation" + ("+direct" if len(bad) else "")
         mem = modes.attrs.get("memory_bytes", 0) + Z.factor_bytes
