@@ -30,7 +30,7 @@ def main() -> None:
     ap.add_argument("--coaches", type=int, default=10)
     ap.add_argument("--segments", type=int, default=162)
     ap.add_argument("--modes", type=int, default=50)
-    ap.add_argument("--frequencies", type=int, default=2000)
+    ap.add_argument("--frequencies", type=int, default=2000, help="0: time response only")
     ap.add_argument("--steps", type=int, default=12_000, help="time-response steps of 1 ms")
     args = ap.parse_args()
     t0 = time.perf_counter()
@@ -54,6 +54,9 @@ def main() -> None:
           f"{modes.residuals.max():.1e}; memory {modes.attrs['memory_bytes'] / 2**20:.1f} MiB "
           f"(sparse matrices, LU of Z(σ) with {modes.attrs['lu_nonzeros']} non-zeros, "
           f"Arnoldi basis); process peak RSS {modes.attrs['peak_rss_bytes'] / 2**20:.0f} MiB")
+    if args.frequencies == 0:                  # the time response only
+        time_response(eq, modes, args.steps)
+        return
     f = np.linspace(0.1, 60.0, args.frequencies)
     frf = ls.frequency_response(eq, f, modes=None)
     a = frf.attrs
@@ -125,11 +128,14 @@ def time_response(eq, modes, steps: int) -> None:
     peak = np.abs(ref).max(axis=0)
     live = peak > 1e-12 * peak.max()
     diff = np.abs(y - ref).max(axis=0)[live] / peak[live]
+    overall = float(np.abs(y - ref).max() / peak.max())
     print(f"  time response, {steps} steps of {h:g} s, force pulse on '{name}': "
           f"largescale.simulate ({out.data.attrs['n_modes']} modes + static residual) "
           f"{t_rr:.2f} s, memory {out.data.attrs['memory_bytes'] / 2**20:.1f} MiB; Newmark "
           f"(trapezoidal, sparse LU) {t_nm:.2f} s; largest difference per output relative "
-          f"to its peak {diff.max():.1e} (median {np.median(diff):.1e})")
+          f"to its peak {diff.max():.1e} (median {np.median(diff):.1e}), relative to the "
+          f"largest output peak {overall:.1e}; output peaks "
+          + ", ".join(f"{v:.1e}" for v in peak[live]))
 
 
 if __name__ == "__main__":

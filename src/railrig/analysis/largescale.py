@@ -736,10 +736,14 @@ def frequency_response(system: Model | SecondOrder, frequency, *,
         if method_requested_auto and not given and outside.any():
             k_more, t_more = _modes_to_cover(modes, 1.5 * float(np.abs(s).max()))
             t_rest = _solve_time(Z, eq, s[outside]) * int(outside.sum())
+            if k_more < 2 * eq.n_dofs - 2:
+                more = f"~{k_more} modes to cover the band (~{t_more:.3g} s)"
+            else:
+                more = (f"covering the band, which would take more modes than the "
+                        f"{2 * eq.n_dofs} eigenvalues there are by the extrapolation")
             note = (f"; the {len(modes.eigenvalues)} modes reach {reach / (2 * np.pi):.3g} Hz, "
                     f"{int(outside.sum())} of {F} frequencies beyond: direct solves there "
-                    f"(~{t_rest:.3g} s) against ~{k_more} modes to cover the band "
-                    f"(~{t_more:.3g} s)")
+                    f"(~{t_rest:.3g} s) against {more}")
             if t_more < t_rest and k_more < 2 * eq.n_dofs - 2:
                 modes = lowest_modes(eq, k_more, shift=modes.shift)
                 note += ": more modes computed"
