@@ -367,13 +367,16 @@ def test_hydraulic_stand_against_extended_precision_reference():
         cols = [k for k, v in enumerate(units) if v == u]
         err = np.abs(ours[:, cols] - ref[:, cols]).max() / peak[cols].max()
         # the modal route's rounding: n ε κ_max (128 · 2.2e-16 · κ ≤ 1e4 for the modes kept
-        # diagonal) ≈ 3e-10 of the largest output of a unit at most; measured ≤ 6e-11
+        # diagonal) ≈ 3e-10 of the largest output of a unit at most (10x margin: 3e-9);
+        # measured ≤ 4e-11
         assert err < 3e-9, u
     live = peak > 1e-12 * peak.max()
     own = np.abs(ours - ref).max(axis=0)[live] / peak[live]
-    # per output, relative to its own peak: measured ≤ 1.1e-9 (the longitudinal floor
-    # acceleration, 1/300 of the largest acceleration); the median rounding level 7e-12
-    assert own.max() < 1e-8
+    # per output, relative to its own peak: the same rounding on an output 1/300 of the
+    # largest of its unit (the longitudinal floor acceleration) is ~300 times larger relative
+    # to it: 3e-10 · 300 ≈ 1e-7 at most; measured 1.2e-9, so 2e-8 keeps a 16x margin over the
+    # measurement; the median, rounding level, measured 4.4e-12
+    assert own.max() < 2e-8
     assert np.median(own) < 1e-10
 
 
