@@ -123,6 +123,16 @@ def test_modal_truncation_estimate_bounds_true_error():
     assert _rel(out.values, ref) < 1e-6
     assert 0 < out.attrs["n_direct"] < len(f)
     assert out.attrs["error_estimate"] <= 1e-6
+    # the per-frequency estimate: NaN exactly where a frequency was solved directly, else
+    # within the tolerance, and it bounds the true error there (as above, 1e-12 floor)
+    by_f = out.attrs["error_estimate_by_frequency"]
+    assert by_f.shape == f.shape
+    assert int(np.isnan(by_f).sum()) == out.attrs["n_direct"]
+    truncated = ~np.isnan(by_f)
+    assert np.all(by_f[truncated] <= 1e-6)
+    scale = np.abs(ref).max(axis=(1, 2))
+    true = np.max(np.abs(out.values - ref) / scale[:, None, None], axis=(0, 1))
+    assert np.all(true[truncated] <= by_f[truncated] + 1e-12)
 
 
 def test_large_simulate_matches_lsim():
@@ -172,3 +182,63 @@ def test_memory_limit_is_named(monkeypatch):
     monkeypatch.setenv("RAILRIG_MEMORY_LIMIT", "lots")
     with pytest.raises(railrig.ModelError, match="RAILRIG_MEMORY_LIMIT"):
         ls.memory_limit()
+
+
+def _random_banded_equations(n: int, band: int, p: int, m: int,
+                             rng: np.random.Generator) -> ls.SecondOrder:
+    """SecondOrder equations with non-symmetric banded C and K (half-bandwidth ``band``,
+    diagonally dominant so that Z(s) is well conditioned), positive diagonal M, random
+    displacement/velocity/acceleration outputs and force inputs."""
+    import scipy.sparse as sp
+
+    def banded(scale):
+        diags = [rng.uniform(-1, 1, n - abs(d)) * scale for d in range(-band, band + 1)]
+        a = sp.diags(diags, list(range(-band, band + 1)), format="csc")
+        return (a + sp.identity(n, format="csc") * (2 * band + 2) * scale).tocsc()
+
+    M = sp.diags(rng.uniform(1.0, 3.0, n), format="csc")
+    C, K = banded(5.0), banded(1.0e4)
+    return ls.SecondOrder(M, C, K, rng.standard_normal((n, m)), np.zeros((n, m)),
+                          rng.standard_normal((p, n)), rng.standard_normal((p, n)),
+                          rng.standard_normal((p, n)), np.zeros((p, m)), np.zeros((p, m)),
+                          tuple(f"q{i}" for i in range(n)), tuple(f"u{j}" for j in range(m)),
+                          tuple(f"y{i}" for i in range(p)), ("N",) * m, ("m",) * p, "banded")
+
+
+@pytest.mark.parametrize("p, m", [(5, 2), (2, 5)])
+def test_banded_direct_solves_match_dense_solves_both_orientations(p, m):
+    # p < m takes the transposed solve Z(s)ᵀ W = Y(s)ᵀ; the matrices are not symmetric, so
+    # a wrong transpose of the band storage would show
+    eq = _random_banded_equations(60, 3, p, m, np.random.default_rng(11))
+    f = np.linspace(0.5, 30.0, 7)
+    out = ls.frequency_response(eq, f, method="direct")
+    assert out.method == "banded"
+    M, C, K = (a.toarray() for a in (eq.mass, eq.damping, eq.stiffness))
+    ref = np.empty((p, m, len(f)), dtype=complex)
+    for k, fk in enumerate(f):
+        s = 2j * np.pi * fk
+        ref[:, :, k] = (eq.output_q + s * eq.output_v + s * s * eq.output_a) @ np.linalg.solve(
+            s * s * M + s * C + K, eq.input_matrix)
+    # both are backward-stable LU solves of a diagonally dominant (condition ~10) Z(s):
+    # differences at rounding level ~1e-15; 1e-12 leaves a 100x margin
+    assert _rel(out.values, ref) < 1e-12
+
+
+def test_auto_with_modes_short_of_the_band_says_so_and_stays_accurate():
+    """10 modes of a 100-DOF chain reach a few Hz of a 0.1–30 Hz band: the automatic choice
+    either computes more modes or solves the frequencies beyond their reach directly (by
+    the measured costs, so either may run here), says which in route_reason, and meets
+    the accuracy target either way."""
+    model = _chain(50, np.random.default_rng(3))
+    f = np.linspace(0.1, 30.0, 120)
+    ref = frequency_response(model, f, method="direct").values
+    out = ls.frequency_response(model, f, method="auto", n_modes=10)
+    reason = out.attrs["route_reason"]
+    if out.method.startswith("modal"):
+        assert "modes reach" in reason
+        assert ("more modes computed" in reason) != ("direct solves taken" in reason)
+        if "direct solves taken" in reason:
+            assert out.attrs["n_direct"] > 0
+    # truncated frequencies meet tol = 1e-9 by their estimate (which bounds the error, see
+    # the test above); the others are backward-stable direct solves (~1e-12)
+    assert _rel(out.values, ref) < 1e-8

@@ -71,7 +71,11 @@ Sparse direct solves
     inputs): a banded LU (LAPACK gbsv, partial pivoting) after reverse Cuthill–McKee
     reordering when the half-bandwidth stays ≤ ``BAND_LIMIT`` (a train numbered along its
     length), else SuperLU.  ``method="auto"`` times one factorisation and one solve and takes
-    the cheaper of ``F`` direct solves and the eigensolver plus truncation.
+    the cheaper of ``F`` direct solves and the eigensolver plus truncation; when the modes
+    found reach only part of the band, the count needed to cover it (``N ∝ r^α`` fitted to
+    the modes found, with a 1.5× margin) and its cost (the measured eigensolver time × the
+    square of the count ratio, Arnoldi's orthogonalisation) are weighed against direct
+    solves of the frequencies beyond their reach.
 
 Time responses (:func:`simulate`)
     Modal coordinates ``z_k' = λ_k z_k + ψ_kᵀ P u / a_k`` of the retained modes, each exactly
@@ -294,25 +298,52 @@ class _DynamicStiffness:
         if self.banded:
             kl = ku = self.kl
             rows = 2 * kl + ku + 1
-            self.bands = []
-            for a in (eq.mass, eq.damping, eq.stiffness):
-                c = a.tocsr()[self.perm][:, self.perm].tocoo()
-                ab = np.zeros((rows, n))
-                ab[kl + ku + c.row - c.col, c.col] = c.data
-                self.bands.append(ab)
+            # LAPACK band storage of M, C, K (rows kl … 2kl + ku; the first kl rows are the
+            # LU's fill space), Fortran order, and one complex work array that Z(s) is formed
+            # in for every frequency: no fresh allocation and no order conversion per solve
+            # (allocating and converting the (rows, n) temporaries cost more than gbsv itself
+            # on the 10⁴-DOF train, measured)
+            self.bands = [self._band(a, self.perm) for a in (eq.mass, eq.damping, eq.stiffness)]
+            self._bands_t: list[np.ndarray] | None = None
+            self._work = np.zeros((rows, n), dtype=complex, order="F")
+            self._tmp = np.empty((rows - kl, n), dtype=complex, order="F")
             self.factor_bytes = rows * n * 16
             self._gbsv = sla.get_lapack_funcs("gbsv", (np.zeros(1, complex),))
+
+    def _band(self, a, perm) -> np.ndarray:
+        """Rows kl … 2kl + ku of the LAPACK band storage of ``a[perm][:, perm]``, real."""
+        kl = ku = self.kl
+        c = a.tocsr()[perm][:, perm].tocoo()
+        ab = np.zeros((kl + ku + 1, a.shape[0]), order="F")
+        ab[ku + c.row - c.col, c.col] = c.data
+        return ab
+
+    def _form(self, s: complex, transpose: bool) -> np.ndarray:
+        """``Z(s)`` (or ``Z(s)ᵀ``) in band storage, in the work array."""
+        if transpose:
+            if self._bands_t is None:
+                eq = self.eq
+                self._bands_t = [self._band(a.T, self.perm)
+                                 for a in (eq.mass, eq.damping, eq.stiffness)]
+            abM, abC, abK = self._bands_t
+        else:
+            abM, abC, abK = self.bands
+        kl = self.kl
+        work, tmp = self._work, self._tmp
+        work[:kl] = 0.0
+        body = work[kl:]
+        np.multiply(abM, s * s, out=body)
+        np.multiply(abC, s, out=tmp)
+        body += tmp
+        body += abK
+        return work
 
     def solve(self, s: complex, rhs: np.ndarray, transpose: bool = False) -> np.ndarray:
         """``Z(s)⁻¹ rhs`` (or ``Z(s)⁻ᵀ rhs``), rhs (n, k)."""
         eq = self.eq
         if self.banded:
-            abM, abC, abK = self.bands
-            ab = (s * s) * abM + s * abC + abK
+            ab = self._form(s, transpose)
             kl = ku = self.kl
-            if transpose:
-                # the band of Zᵀ: row r ↔ 2kl + ku − r within the same storage (kl = ku)
-                ab = self._transpose_band(ab)
             b = np.asarray(rhs, dtype=complex)[self.perm]
             _, _, x, info = self._gbsv(kl, ku, ab, b, overwrite_ab=True, overwrite_b=True)
             if info != 0:
@@ -326,19 +357,35 @@ class _DynamicStiffness:
         self.factor_bytes = (lu.L.nnz + lu.U.nnz) * 16
         return lu.solve(np.asarray(rhs, dtype=complex), trans="T" if transpose else "N")
 
-    def _transpose_band(self, ab: np.ndarray) -> np.ndarray:
-        kl = ku = self.kl
-        n = ab.shape[1]
-        out = np.zeros_like(ab)
-        for d in range(-kl, ku + 1):              # diagonal d: entries a[i, i + d]
-            r = kl + ku - d                       # its storage row (a[i, j] at kl + ku + i − j)
-            rt = kl + ku + d                      # the storage row of diagonal −d
-            if d >= 0:
-                # a[i, i+d] stored at column i+d; in Aᵀ it is entry [i+d, i], column i
-                out[rt, :n - d] = ab[r, d:]
-            else:
-                out[rt, -d:] = ab[r, :n + d]
-        return out
+
+def _solve_time(Z: _DynamicStiffness, eq: SecondOrder, s: np.ndarray) -> float:
+    """Seconds of one direct solve at the highest of the frequencies ``s`` (timed once)."""
+    sk = s[int(np.argmax(np.abs(s)))]
+    t0 = time.perf_counter()
+    Z.solve(sk, np.ones((eq.n_dofs, min(len(eq.outputs), len(eq.inputs)))))
+    return time.perf_counter() - t0
+
+
+def _modes_to_cover(modes: LowModes, radius: float) -> tuple[int, float]:
+    """(number of modes extrapolated to reach ``radius`` (1/s) from σ, estimated seconds).
+
+    The counting function of the modes found, ``N(r) = #{k : |λ_k − σ| ≤ r}``, is fitted as
+    ``N ∝ r^α`` over its upper half (least squares in logarithms, α ≥ 1/2) and extrapolated;
+    the time is the measured eigensolver time scaled by the square of the count ratio."""
+    r = np.sort(np.abs(modes.eigenvalues - modes.shift))
+    k = len(r)
+    counts = np.arange(1, k + 1, dtype=float)
+    upper = slice(k // 2, k)
+    rr, cc = r[upper], counts[upper]
+    ok = rr > 0
+    alpha = 1.0
+    if ok.sum() >= 2 and np.ptp(np.log(rr[ok])) > 0:
+        alpha = float(np.polyfit(np.log(rr[ok]), np.log(cc[ok]), 1)[0])
+    alpha = max(alpha, 0.5)
+    need = int(np.ceil(k * (radius / max(r[-1], 1e-300)) ** alpha)) if r[-1] < radius else k
+    need = int(min(max(need, k), 1 << 30))
+    t_eig = float(modes.attrs.get("seconds", 0.0))
+    return need, t_eig * (need / max(k, 1)) ** 2
 
 
 def _direct(eq: SecondOrder, Z: _DynamicStiffness, s: np.ndarray) -> np.ndarray:
@@ -618,7 +665,10 @@ def frequency_response(system: Model | SecondOrder, frequency, *,
         ``"direct"``: one sparse solve per frequency; ``"modal"``: the ``n_modes`` modes
         nearest σ with the static residual, frequencies where the error estimate exceeds
         ``tol`` (relative to each output's largest |H|) solved directly; ``"auto"``: the
-        cheaper of the two by one timed factorisation.
+        cheaper of the two by one timed factorisation, and when the ``n_modes`` modes reach
+        only part of the band, either more modes (count extrapolated from those found,
+        cost from the measured eigensolver time) or direct solves beyond their reach,
+        whichever is estimated cheaper (``attrs["route_reason"]`` says which and why).
     tol : float
         Accuracy target of the modal route, relative.
     modes : LowModes, optional
@@ -629,6 +679,8 @@ def frequency_response(system: Model | SecondOrder, frequency, *,
     FrequencyResponse
         ``attrs``: ``method``, ``route_reason``, ``n_direct`` (frequencies solved directly),
         ``error_estimate`` (largest estimated relative error of the truncated frequencies),
+        ``error_estimate_by_frequency`` (modal route: the estimate at every frequency,
+        relative to each output's largest |H|; NaN where the frequency was solved directly),
         ``memory_bytes``, ``peak_rss_bytes``, ``seconds``.
     """
     t0 = time.perf_counter()
@@ -643,21 +695,24 @@ def frequency_response(system: Model | SecondOrder, frequency, *,
     Z = _DynamicStiffness(eq)
     p, m = len(eq.outputs), len(eq.inputs)
     reason = f"method={method!r} requested"
+    method_requested_auto = method == "auto"
     if method == "auto":
         if modes is not None:
             method, reason = "modal", "modes given"
         else:
             i_top = int(np.argmax(np.abs(s)))
+            rhs = np.ones((eq.n_dofs, min(p, m)))
+            Z.solve(s[i_top], rhs)                    # first call: lazy set-up, not timed
             t1 = time.perf_counter()
-            Z.solve(s[i_top], np.ones((eq.n_dofs, min(p, m))))
-            t_direct = (time.perf_counter() - t1) * F
+            Z.solve(s[i_top], rhs)
+            t_solve = time.perf_counter() - t1
+            t_direct = t_solve * F
             # ARPACK: about 3 ncv operator applications after one real factorisation; an
             # application is a pair of real triangular solves, taken as 0.3 of the timed
             # complex factorisation + solve; then a (k, p·m, F) product.  Frequencies the
             # truncation cannot cover fall back to direct solves, so the modal route costs at
             # most this plus the direct route.
             ncv = max(2 * n_modes + 1, 20)
-            t_solve = t_direct / F
             t_modal = t_solve * (1 + 3 * ncv * 0.3) + 8.0 * n_modes * p * m * F / gemm_rate()
             method = "direct" if t_direct <= t_modal else "modal"
             reason = (f"estimated direct {t_direct:.3g} s ({'banded' if Z.banded else 'SuperLU'}"
@@ -669,7 +724,32 @@ def frequency_response(system: Model | SecondOrder, frequency, *,
         attrs["n_direct"] = F
         mem = eq.matrix_bytes() + Z.factor_bytes
     else:
-        modes = modes if modes is not None else lowest_modes(eq, n_modes)
+        given = modes is not None
+        modes = modes if given else lowest_modes(eq, n_modes)
+        # frequencies beyond the modes' reach (|s − σ| ≥ ρ) are solved directly.  When the
+        # modes reach only part of the band, the measured eigensolver time decides whether
+        # more modes are worth it: the count to reach the band top with a 1.5× margin is
+        # extrapolated from the modes found (count ∝ |λ|^α, α fitted to them), and Arnoldi's
+        # cost grows as the square of the count (orthogonalisation against ncv ≈ 2k vectors)
+        reach = modes.radius
+        outside = np.abs(s - modes.shift) >= reach
+        if method_requested_auto and not given and outside.any():
+            k_more, t_more = _modes_to_cover(modes, 1.5 * float(np.abs(s).max()))
+            t_rest = _solve_time(Z, eq, s[outside]) * int(outside.sum())
+            if k_more < 2 * eq.n_dofs - 2:
+                more = f"~{k_more} modes to cover the band (~{t_more:.3g} s)"
+            else:
+                more = (f"covering the band, which would take more modes than the "
+                        f"{2 * eq.n_dofs} eigenvalues there are by the extrapolation")
+            note = (f"; the {len(modes.eigenvalues)} modes reach {reach / (2 * np.pi):.3g} Hz, "
+                    f"{int(outside.sum())} of {F} frequencies beyond: direct solves there "
+                    f"(~{t_rest:.3g} s) against {more}")
+            if t_more < t_rest and k_more < 2 * eq.n_dofs - 2:
+                modes = lowest_modes(eq, k_more, shift=modes.shift)
+                note += ": more modes computed"
+            else:
+                note += ": direct solves taken"
+            attrs["route_reason"] = reason + note
         tr = ModalTruncation(eq, modes)
         h, est = tr.evaluate(s)
         scale = np.abs(h).max(axis=(1, 2), keepdims=True)
@@ -681,6 +761,9 @@ def frequency_response(system: Model | SecondOrder, frequency, *,
         good = np.setdiff1d(np.arange(F), bad)
         attrs["n_direct"] = int(len(bad))
         attrs["error_estimate"] = float(np.max(rel[good], initial=0.0))
+        by_f = rel.astype(float).copy()
+        by_f[bad] = np.nan
+        attrs["error_estimate_by_frequency"] = by_f
         attrs["n_modes"] = len(modes.eigenvalues)
         used = "modal-truncation" + ("+direct" if len(bad) else "")
         mem = modes.attrs.get("memory_bytes", 0) + Z.factor_bytes
