@@ -179,7 +179,7 @@ def test_cli_diagnoses_a_recording(neural, coach, feature_set, tmp_path, capsys)
     cond = OperatingCondition(payload_kg=2000.0, speed_m_s=33.0, noise=0.02, seed=1)
     rec = F.simulate_run(coach, Scenario((Fault(LEAK, 0.3),), cond), feature_set,
                          duration_s=300.0, seed=2)
-    from railrig.identification.spectral import write_recording
+    from railrig.identification.recordings import write_recording
 
     write_recording(rec, tmp_path / "run.nc")
     assert main(["diagnose", str(tmp_path / "run.nc"), "--diagnoser", str(path)]) == 2

@@ -138,7 +138,7 @@ def test_fault_run_takes_the_scatter_options(coach, tmp_path, capsys):
     assert main(base + ["--tolerance", "0.05", "--damper-drift", "0.1", "--gain-error", "0.02",
                         "--damper-tolerance", "0.1", "--save", str(tmp_path / "b.nc")]) == 0
     capsys.readouterr()
-    from railrig.identification.spectral import read_recording
+    from railrig.identification.recordings import read_recording
 
     a, b = read_recording(tmp_path / "a.nc"), read_recording(tmp_path / "b.nc")
     ch = "a_floor_front_z"

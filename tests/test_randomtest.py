@@ -16,12 +16,9 @@ import scipy.signal
 import railrig
 from railrig.analysis.timeresp import discrete_frequency_response
 from railrig.errors import AnalysisError, InputError
-from railrig.identification.spectral import (
-    estimate,
-    multiple_coherence,
-    partial_coherence,
-    spectral_matrix,
-)
+from railrig.identification.coherence import multiple_coherence, partial_coherence
+from railrig.identification.spectral import estimate
+from railrig.identification.welch import spectral_matrix
 from railrig.stand.randomtest import (
     band_limited_noise,
     compare_with_exact,
@@ -277,11 +274,9 @@ def test_hydraulic_stand_drive_estimator_removes_input_noise_bias():
 
 
 def test_plan_record_length_gives_the_target_error():
-    from railrig.identification.spectral import (
-        effective_averages,
-        frf_magnitude_error,
-        recording_from_arrays,
-    )
+    from railrig.identification.recordings import recording_from_arrays
+    from railrig.identification.uncertainty import frf_magnitude_error
+    from railrig.identification.welch import effective_averages
     from railrig.stand.randomtest import plan_record_length
 
     fs, nper = 50.0, 256

@@ -1,5 +1,6 @@
-"""Tests of railrig.identification.spectral: Welch spectral matrix, FRF estimators, coherences,
-errors, I/O.
+"""Tests of the spectral estimators in railrig.identification: the Welch spectral matrix (welch),
+FRF estimators and coherences (coherence), random errors (uncertainty), the estimate orchestrator
+(spectral), its plot (spectral_plots) and the recording files (recordings).
 
 Statistical tests use fixed seeds.  Where an estimate is compared with the truth, the test
 data are built so that the finite-record DFT relation Y_k = H_k X_k holds exactly: every
@@ -21,8 +22,15 @@ import pytest
 import scipy.signal as sg
 import xarray as xr
 
-from railrig.errors import LabelError, ModelError
-from railrig.identification import spectral as sp
+from railrig.errors import InputError, LabelError, ModelError
+from railrig.identification import (
+    coherence,
+    recordings,
+    spectral,
+    spectral_plots,
+    uncertainty,
+    welch,
+)
 
 FS = 200.0  # Hz, sampling rate of the synthetic recordings
 
@@ -59,7 +67,7 @@ def record(channels, units=None, kinds=None):
     """Recording from (segments, nperseg) arrays, segments laid end to end."""
     flat = {k: np.asarray(v).ravel() for k, v in channels.items()}
     n = next(iter(flat.values())).size
-    return sp.recording_from_arrays(np.arange(n) / FS, flat, units=units, kinds=kinds)
+    return recordings.recording_from_arrays(np.arange(n) / FS, flat, units=units, kinds=kinds)
 
 
 EXACT = {"window": "boxcar", "overlap": 0.0, "detrend": False}  # no leakage, independent
@@ -95,8 +103,8 @@ def test_spectral_matrix_equals_scipy_csd(nperseg, window, overlap, detrend):
         "b": u[1] + 0.5 * u[0],
         "c": sg.lfilter([1.0, 0.5], [1.0, -0.9], u[2] + u[1]) + 3.0,  # offset: detrend
     }
-    rec = sp.recording_from_arrays(np.arange(n) / FS, channels, units={"a": "N", "b": "m"})
-    G = sp.spectral_matrix(rec, nperseg=nperseg, window=window, overlap=overlap,
+    rec = recordings.recording_from_arrays(np.arange(n) / FS, channels, units={"a": "N", "b": "m"})
+    G = welch.spectral_matrix(rec, nperseg=nperseg, window=window, overlap=overlap,
                            detrend=detrend)
     assert G.dims == ("row", "column", "frequency")
     noverlap = int(math.floor(overlap * nperseg))
@@ -123,9 +131,9 @@ def test_effective_averages_hann_half_overlap():
     # only lag 1 overlaps, so n_d = K / (1 + 2 (1 - 1/K) / 36).
     win = sg.get_window("hann", 256)
     K = 40
-    assert sp.effective_averages(win, 128, K) == pytest.approx(K / (1 + 2 * (1 - 1 / K) / 36),
+    assert welch.effective_averages(win, 128, K) == pytest.approx(K / (1 + 2 * (1 - 1 / K) / 36),
                                                                 rel=1e-13)
-    assert sp.effective_averages(win, 256, K) == K  # no overlap: independent segments
+    assert welch.effective_averages(win, 256, K) == K  # no overlap: independent segments
 
 
 def test_effective_averages_matches_monte_carlo_variance():
@@ -139,8 +147,9 @@ def test_effective_averages_matches_monte_carlo_variance():
     ratios = []
     for _ in range(records // 100):
         u = rng.standard_normal((100, n))
-        rec = sp.recording_from_arrays(np.arange(n) / FS, {f"c{k}": u[k] for k in range(100)})
-        G = sp.spectral_matrix(rec, nperseg=nperseg, window="hann", overlap=0.5)
+        rec = recordings.recording_from_arrays(np.arange(n) / FS,
+                                               {f"c{k}": u[k] for k in range(100)})
+        G = welch.spectral_matrix(rec, nperseg=nperseg, window="hann", overlap=0.5)
         auto = np.real(np.einsum("iif->if", G.values))
         ratios.append(auto[:, 4:29] / (2.0 / FS))  # true one-sided PSD of unit white noise
     ratios = np.concatenate(ratios).ravel()
@@ -160,9 +169,9 @@ def test_noise_free_single_input_is_exact():
     b, a = PLANT
     x = rng.standard_normal((64, 256))
     rec = record({"x": x, "y": periodic_response(b, a, x)}, units={"x": "N", "y": "m"})
-    G = sp.spectral_matrix(rec, nperseg=256, **EXACT)
+    G = welch.spectral_matrix(rec, nperseg=256, **EXACT)
     h = true_frf(b, a, G.frequency)
-    for estimator in (sp.frf_h1, sp.frf_h2, sp.frf_hv):
+    for estimator in (coherence.frf_h1, coherence.frf_h2, coherence.frf_hv):
         H = estimator(G, ["x"], ["y"])
         assert H.dims == ("output", "input", "frequency")
         assert str(H["output_units"].values[0]) == "m"
@@ -170,7 +179,7 @@ def test_noise_free_single_input_is_exact():
         # 1e-15 relative (observed 2e-15), so 1e-12 leaves a wide margin yet would catch any
         # leakage (1e-3 and more here) or a conjugated result.
         np.testing.assert_allclose(H.values[0, 0], h, rtol=1e-12)
-    gamma2 = sp.ordinary_coherence(G, ["x"], ["y"]).values
+    gamma2 = coherence.ordinary_coherence(G, ["x"], ["y"]).values
     np.testing.assert_allclose(gamma2, 1.0, rtol=0, atol=1e-12)  # rounding only
 
 
@@ -188,16 +197,16 @@ def test_noise_free_two_by_two_is_exact():
         out: sum(periodic_response(*filters[(out, inp)], x[inp]) for inp in ("x1", "x2"))
         for out in ("y1", "y2")
     }
-    G = sp.spectral_matrix(record({**x, **y}), nperseg=256, **EXACT)
+    G = welch.spectral_matrix(record({**x, **y}), nperseg=256, **EXACT)
     inputs, outputs = ["x1", "x2"], ["y1", "y2"]
-    for estimator in (sp.frf_h1, sp.frf_h2, sp.frf_hv):
+    for estimator in (coherence.frf_h1, coherence.frf_h2, coherence.frf_hv):
         H = estimator(G, inputs, outputs)
         for out, inp in filters:
             h = true_frf(*filters[(out, inp)], G.frequency)
             # As in the single-input case; the 2x2 solves add a condition number of ~10.
             np.testing.assert_allclose(H.sel(output=out, input=inp).values, h, rtol=1e-11,
                                        atol=1e-12 * np.max(np.abs(h)))
-    gamma2 = sp.multiple_coherence(G, inputs, outputs).values
+    gamma2 = coherence.multiple_coherence(G, inputs, outputs).values
     np.testing.assert_allclose(gamma2, 1.0, rtol=0, atol=1e-11)
 
 
@@ -209,10 +218,10 @@ def test_conjugation_convention_with_a_delay():
     x = rng.standard_normal((32, 128))
     y = np.roll(x, d, axis=1)
     rec = record({"x": x, "y": y, "r": x})
-    G = sp.spectral_matrix(rec, nperseg=128, **EXACT)
+    G = welch.spectral_matrix(rec, nperseg=128, **EXACT)
     expected = np.exp(-2j * np.pi * G.frequency.values * d / FS)
-    for H in (sp.frf_h1(G, "x", "y"), sp.frf_h2(G, "x", "y"), sp.frf_hv(G, "x", "y"),
-              sp.frf_hr(G, "x", "y", "r")):
+    for H in (coherence.frf_h1(G, "x", "y"), coherence.frf_h2(G, "x", "y"),
+              coherence.frf_hv(G, "x", "y"), coherence.frf_hr(G, "x", "y", "r")):
         np.testing.assert_allclose(H.values[0, 0], expected, rtol=0, atol=1e-12)  # rounding
     # the convention itself: G_xy = H G_xx, and H2 uses G_yx (G_yy / G_xy would give conj(H))
     Gxy = G.sel(row="x", column="y").values
@@ -237,9 +246,9 @@ def three_inputs():
     y = (sg.lfilter(*PLANT, x1) + sg.lfilter([0.2, 0.4], [1.0, -0.7], x2)
          + sg.lfilter([1.0, -0.5], [1.0], x3) + 0.5 * u[3])
     z = 0.3 * y + u[4]  # a second output
-    rec = sp.recording_from_arrays(np.arange(n) / FS,
+    rec = recordings.recording_from_arrays(np.arange(n) / FS,
                                    {"x1": x1, "x2": x2, "x3": x3, "y": y, "z": z})
-    return sp.spectral_matrix(rec, nperseg=256)
+    return welch.spectral_matrix(rec, nperseg=256)
 
 
 def schur(G, keep, remove):
@@ -253,8 +262,8 @@ def schur(G, keep, remove):
 
 def test_multiple_coherence_two_formulas_agree(three_inputs):
     G, inputs, outputs = three_inputs, ["x1", "x2", "x3"], ["y", "z"]
-    direct = sp.multiple_coherence(G, inputs, outputs).values
-    inverse = sp.multiple_coherence(G, inputs, outputs, method="inverse").values
+    direct = coherence.multiple_coherence(G, inputs, outputs).values
+    inverse = coherence.multiple_coherence(G, inputs, outputs, method="inverse").values
     # Two algebraically equal formulas; condition numbers of G_zz here are < 1e3, so the
     # rounding difference is < 1e-13.
     np.testing.assert_allclose(direct, inverse, rtol=0, atol=1e-12)
@@ -263,27 +272,27 @@ def test_multiple_coherence_two_formulas_agree(three_inputs):
 
 def test_partial_coherence_product_and_sum_identities(three_inputs):
     G, inputs, outputs = three_inputs, ["x1", "x2", "x3"], ["y", "z"]
-    multiple = sp.multiple_coherence(G, inputs, outputs).values  # (p, F)
-    partial = sp.partial_coherence(G, inputs, outputs).values  # (p, q, F)
-    conditioned = sp.conditioned_coherence(G, inputs, outputs).values
+    multiple = coherence.multiple_coherence(G, inputs, outputs).values  # (p, F)
+    partial = coherence.partial_coherence(G, inputs, outputs).values  # (p, q, F)
+    conditioned = coherence.conditioned_coherence(G, inputs, outputs).values
     # Identities exact in exact arithmetic; everything is O(1), so machine precision is
     # 1e-15 and 1e-12 allows for the recursion's rounding.
     np.testing.assert_allclose(1 - multiple, np.prod(1 - partial, axis=1), rtol=0, atol=1e-12)
     np.testing.assert_allclose(multiple, np.sum(conditioned, axis=1), rtol=0, atol=1e-12)
-    ordinary = sp.ordinary_coherence(G, inputs, outputs).values
+    ordinary = coherence.ordinary_coherence(G, inputs, outputs).values
     np.testing.assert_allclose(partial[:, 0], ordinary[:, 0], rtol=0, atol=1e-13)
     np.testing.assert_allclose(conditioned[:, 0], ordinary[:, 0], rtol=0, atol=1e-13)
     assert np.all((partial >= -1e-13) & (partial <= 1 + 1e-12))
     # The identities hold for every order, each with its own partial coherences.
     for order in itertools.permutations(inputs):
-        other = sp.partial_coherence(G, list(order), outputs).values
+        other = coherence.partial_coherence(G, list(order), outputs).values
         np.testing.assert_allclose(1 - multiple, np.prod(1 - other, axis=1), atol=1e-12)
 
 
 def test_conditioned_spectra_equal_direct_conditioning(three_inputs):
     G = three_inputs
     order = ["x2", "x3", "x1"]
-    C = sp.conditioned_spectra(G, order)
+    C = coherence.conditioned_spectra(G, order)
     names = list(G.row.values)
     assert list(C["removed"].values) == ["", *order]
     for r in range(1, 4):
@@ -298,7 +307,7 @@ def test_conditioned_spectra_equal_direct_conditioning(three_inputs):
 
 def test_order_free_partial_coherence_equals_conditioning_on_all_others(three_inputs):
     G, inputs, outputs = three_inputs, ["x1", "x2", "x3"], ["y", "z"]
-    order_free = sp.partial_coherence_order_free(G, inputs, outputs)
+    order_free = coherence.partial_coherence_order_free(G, inputs, outputs)
     names = list(G.row.values)
     for name in inputs:
         others = [names.index(c) for c in inputs if c != name]
@@ -311,7 +320,7 @@ def test_order_free_partial_coherence_equals_conditioning_on_all_others(three_in
                                        rtol=0, atol=1e-12)
         # ... and the classical partial coherence with input i conditioned last.
         last = [c for c in inputs if c != name] + [name]
-        classical = sp.partial_coherence(G, last, outputs).sel(input=name).values
+        classical = coherence.partial_coherence(G, last, outputs).sel(input=name).values
         np.testing.assert_allclose(order_free.sel(input=name).values, classical, atol=1e-12)
 
 
@@ -328,7 +337,7 @@ def noisy_siso():
     x = rng.standard_normal((100, 256))
     noise = 0.3 * rng.standard_normal(x.shape)
     rec = record({"x": x, "y": periodic_response(b, a, x) + noise})
-    result = sp.estimate(rec, ["x"], ["y"], nperseg=256, **EXACT)
+    result = spectral.estimate(rec, ["x"], ["y"], nperseg=256, **EXACT)
     h = true_frf(b, a, result.frequency)
     gamma2 = np.abs(h) ** 2 / (np.abs(h) ** 2 + 0.3**2)  # true coherence, white x and noise
     interior = slice(1, -1)  # DC and Nyquist DFT bins are real: other statistics
@@ -339,7 +348,7 @@ def test_h1_unbiased_and_within_random_error_bounds(noisy_siso):
     result, h, gamma2, interior = noisy_siso
     n_d = result.attrs["n_d"]
     assert n_d == 100  # no overlap: independent segments
-    eps = sp.frf_magnitude_error(gamma2, n_d)
+    eps = uncertainty.frf_magnitude_error(gamma2, n_d)
     H1 = result["H1"].values[0, 0, interior]
     z = (np.abs(H1) - np.abs(h)) / (eps * np.abs(h))  # ~ N(0, 1) per bin
     # 127 bins: the mean of z has standard deviation 1/sqrt(127) = 0.09, so |mean| < 0.35 is
@@ -373,7 +382,7 @@ def test_coherence_estimate_within_its_error_bound(noisy_siso):
     result, _, gamma2, interior = noisy_siso
     n_d = result.attrs["n_d"]
     estimated = result["ordinary_coherence"].values[0, 0, interior]
-    sigma = sp.coherence_error(gamma2, n_d) * gamma2  # standard deviation of the estimate
+    sigma = uncertainty.coherence_error(gamma2, n_d) * gamma2  # standard deviation of the estimate
     z = (estimated - gamma2) / sigma
     # Same counting as for H1; the estimator's bias ~ (1 - gamma^2)^2 / n_d is < 0.2 sigma.
     assert np.max(np.abs(z)) < 4.5
@@ -389,13 +398,14 @@ def test_zero_coherence_significance_level():
     rng = np.random.default_rng(8)
     n_d, pairs = 16, 40
     u = rng.standard_normal((2 * pairs, n_d * 256))
-    rec = sp.recording_from_arrays(np.arange(u.shape[1]) / FS,
+    rec = recordings.recording_from_arrays(np.arange(u.shape[1]) / FS,
                                    {f"c{k}": u[k] for k in range(2 * pairs)})
-    G = sp.spectral_matrix(rec, nperseg=256, **EXACT)
-    level = sp.coherence_significance(G.attrs["n_d"], alpha=0.05)
+    G = welch.spectral_matrix(rec, nperseg=256, **EXACT)
+    level = uncertainty.coherence_significance(G.attrs["n_d"], alpha=0.05)
     count = 0
     for k in range(pairs):
-        gamma2 = sp.ordinary_coherence(G, [f"c{2 * k}"], [f"c{2 * k + 1}"]).values[0, 0, 1:-1]
+        gamma2 = coherence.ordinary_coherence(G, [f"c{2 * k}"],
+                                              [f"c{2 * k + 1}"]).values[0, 0, 1:-1]
         count += int(np.sum(gamma2 > level))
     assert abs(count - 0.05 * pairs * 127) < 62
 
@@ -410,18 +420,18 @@ def test_resolution_bias_formula():
     psd = 1 / ((1 - r**2) ** 2 + (2 * zeta * r) ** 2)
     averaged = np.trapezoid(psd, f) / Be
     peak = 1 / (2 * zeta) ** 2
-    assert averaged / peak - 1 == pytest.approx(sp.resolution_bias(Be, zeta, fn), rel=0.05)
-    assert sp.resolution_bias(Be, zeta, fn) == pytest.approx(-(0.2**2) / 3)
+    assert averaged / peak - 1 == pytest.approx(uncertainty.resolution_bias(Be, zeta, fn), rel=0.05)
+    assert uncertainty.resolution_bias(Be, zeta, fn) == pytest.approx(-(0.2**2) / 3)
 
 
 def test_error_formulas():
-    assert sp.spectral_density_error(25) == pytest.approx(0.2)
-    assert sp.frf_magnitude_error(0.5, 50) == pytest.approx(math.sqrt(0.5) / (math.sqrt(0.5)
-                                                                               * 10))
-    assert sp.frf_phase_error(0.8, 32) == sp.frf_magnitude_error(0.8, 32)
-    assert sp.coherence_error(0.8, 32) == pytest.approx(math.sqrt(2) * 0.2
+    assert uncertainty.spectral_density_error(25) == pytest.approx(0.2)
+    assert uncertainty.frf_magnitude_error(0.5, 50) == pytest.approx(
+        math.sqrt(0.5) / (math.sqrt(0.5) * 10))
+    assert uncertainty.frf_phase_error(0.8, 32) == uncertainty.frf_magnitude_error(0.8, 32)
+    assert uncertainty.coherence_error(0.8, 32) == pytest.approx(math.sqrt(2) * 0.2
                                                         / (math.sqrt(0.8) * math.sqrt(32)))
-    assert sp.coherence_significance(21, 0.05) == pytest.approx(1 - 0.05 ** (1 / 20))
+    assert uncertainty.coherence_significance(21, 0.05) == pytest.approx(1 - 0.05 ** (1 / 20))
 
 
 # --------------------------------------------------------------------------------------------
@@ -440,7 +450,7 @@ def test_hr_recovers_plant_when_measured_input_is_noisy():
     x = x_true + sigma_x * rng.standard_normal(x_true.shape)  # measured input: noisy
     y = periodic_response(b, a, x_true) + sigma_y * rng.standard_normal(x_true.shape)
     rec = record({"r": r, "x": x, "y": y}, kinds={"r": "drive", "x": "input", "y": "output"})
-    result = sp.estimate(rec, nperseg=n, estimator="Hr", **EXACT)  # channels from kinds
+    result = spectral.estimate(rec, nperseg=n, estimator="Hr", **EXACT)  # channels from kinds
     assert list(result.drive.values) == ["r"]
     f = result.frequency.values[1:-1]
     h = true_frf(b, a, f)
@@ -479,12 +489,12 @@ def test_estimate_contents_multiple_inputs(three_inputs):
     rng = np.random.default_rng(10)
     n = 20_000
     u = rng.standard_normal((3, n))
-    rec = sp.recording_from_arrays(
+    rec = recordings.recording_from_arrays(
         np.arange(n) / FS,
         {"x1": u[0], "x2": u[1], "y": sg.lfilter(*PLANT, u[0]) + u[1] + 0.1 * u[2]},
         units={"x1": "N", "x2": "N", "y": "m/s2"},
     )
-    result = sp.estimate(rec, ["x1", "x2"], ["y"], nperseg=512)
+    result = spectral.estimate(rec, ["x1", "x2"], ["y"], nperseg=512)
     assert "H2" not in result and "Hr" not in result  # q = 2, p = 1: H2 undefined
     for name in ("H1", "Hv", "H", "ordinary_coherence", "partial_coherence",
                  "partial_coherence_order_free", "conditioned_coherence",
@@ -499,15 +509,15 @@ def test_estimate_contents_multiple_inputs(three_inputs):
     assert result["H1"].attrs["long_name"] == "H1 frequency response estimate"  # not shared
     assert result["H"].attrs["long_name"] == "frequency response estimate (H1)"
     n_d = result.attrs["n_d"]
-    expected = sp.frf_magnitude_error(result["partial_coherence_order_free"], n_d - 1)
+    expected = uncertainty.frf_magnitude_error(result["partial_coherence_order_free"], n_d - 1)
     np.testing.assert_allclose(result["H_magnitude_error"], expected)
     assert result.attrs["coherence_significance"] == pytest.approx(
-        sp.coherence_significance(n_d, 0.05))
+        uncertainty.coherence_significance(n_d, 0.05))
     assert str(result["H1"]["output_units"].values[0]) == "m/s2"
     with pytest.raises(ValueError, match="H2 is not defined"):
-        sp.estimate(rec, ["x1", "x2"], ["y"], nperseg=512, estimator="H2")
+        spectral.estimate(rec, ["x1", "x2"], ["y"], nperseg=512, estimator="H2")
     with pytest.raises(ValueError, match="needs drive"):
-        sp.estimate(rec, ["x1"], ["y"], nperseg=512, estimator="Hr")
+        spectral.estimate(rec, ["x1"], ["y"], nperseg=512, estimator="Hr")
 
 
 def test_plot_estimate_writes_figures(tmp_path, noisy_siso):
@@ -515,13 +525,13 @@ def test_plot_estimate_writes_figures(tmp_path, noisy_siso):
     signatures = {"png": b"\x89PNG", "svg": b"<?xml", "pdf": b"%PDF"}
     for suffix, magic in signatures.items():
         path = tmp_path / f"frf.{suffix}"
-        sp.plot_estimate(result, "y", "x", path)
+        spectral_plots.plot_estimate(result, "y", "x", path)
         assert path.read_bytes().startswith(magic)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["frf.pdf", "frf.png", "frf.svg"]
     with pytest.raises(LabelError, match="'y'"):
-        sp.plot_estimate(result, "nope", "x", tmp_path / "bad.png")
+        spectral_plots.plot_estimate(result, "nope", "x", tmp_path / "bad.png")
     with pytest.raises(ValueError, match="png"):
-        sp.plot_estimate(result, "y", "x", tmp_path / "bad.jpg")
+        spectral_plots.plot_estimate(result, "y", "x", tmp_path / "bad.jpg")
 
 
 # --------------------------------------------------------------------------------------------
@@ -533,7 +543,7 @@ def test_plot_estimate_writes_figures(tmp_path, noisy_siso):
 def small_recording():
     rng = np.random.default_rng(11)
     t = np.arange(500) / 250.0
-    return sp.recording_from_arrays(
+    return recordings.recording_from_arrays(
         t,
         {"force": rng.standard_normal(500), "acc": rng.standard_normal(500),
          "cmd": rng.standard_normal(500)},
@@ -550,33 +560,33 @@ def test_recording_layout(small_recording):
     assert ds["force"].dims == ("time",) and ds["force"].attrs == {"units": "N",
                                                                    "kind": "input"}
     with pytest.raises(LabelError, match="'force'"):
-        sp.recording_from_arrays(ds.time, {"force": ds.force}, units={"forse": "N"})
+        recordings.recording_from_arrays(ds.time, {"force": ds.force}, units={"forse": "N"})
     with pytest.raises(ModelError, match="kind must be one of"):
-        sp.recording_from_arrays(ds.time, {"force": ds.force}, kinds={"force": "sensor"})
+        recordings.recording_from_arrays(ds.time, {"force": ds.force}, kinds={"force": "sensor"})
     with pytest.raises(ModelError, match="shape"):
-        sp.recording_from_arrays(ds.time, {"force": ds.force[:-1]})
+        recordings.recording_from_arrays(ds.time, {"force": ds.force[:-1]})
     # A hand-made dataset is checked before use: a NaN in a channel is named, not propagated.
     broken = ds.copy(deep=True)
     broken["acc"][10] = np.nan
-    with pytest.raises(ModelError, match="acc: 1 value.*NaN or infinite.*sample 10"):
-        sp.spectral_matrix(broken, nperseg=64)
-    sp.spectral_matrix(broken, ["force", "cmd"], nperseg=64)  # unused channels don't matter
+    with pytest.raises(InputError, match="acc: 1 value.*NaN or infinite.*sample 10"):
+        welch.spectral_matrix(broken, nperseg=64)
+    welch.spectral_matrix(broken, ["force", "cmd"], nperseg=64)  # unused channels don't matter
 
 
 @needs_h5py
 def test_netcdf_round_trip(tmp_path, small_recording):
     path = tmp_path / "run.nc"
-    sp.write_recording(small_recording, path)
-    back = sp.read_recording(path)
+    recordings.write_recording(small_recording, path)
+    back = recordings.read_recording(path)
     xr.testing.assert_identical(back, small_recording)
-    assert sp.read_recording(path, ["acc"]).data_vars.keys() == {"acc"}
+    assert recordings.read_recording(path, ["acc"]).data_vars.keys() == {"acc"}
 
 
 def test_csv_round_trip(tmp_path, small_recording):
     path = tmp_path / "run.csv"
-    sp.write_recording(small_recording, path)
+    recordings.write_recording(small_recording, path)
     assert path.read_text().splitlines()[0] == "time [s],force [N],acc [m/s2],cmd [V]"
-    back = sp.read_recording(path)
+    back = recordings.read_recording(path)
     for name in ("force", "acc", "cmd"):
         np.testing.assert_array_equal(back[name].values, small_recording[name].values)  # %.17g
         assert back[name].attrs["units"] == small_recording[name].attrs["units"]
@@ -589,7 +599,7 @@ def test_csv_measured_style(tmp_path):
     path = tmp_path / "logger.txt"
     rows = "\n".join(f"{10 + k * 0.002:.3f};{math.sin(k):.6f};{k}" for k in range(50))
     path.write_text(f"# exported by logger\n# run 7\ntime [s];axlebox acc [m/s2];count\n{rows}\n")
-    ds = sp.read_recording(path)
+    ds = recordings.read_recording(path)
     assert list(ds.data_vars) == ["axlebox acc", "count"]
     assert ds["axlebox acc"].attrs["units"] == "m/s2" and ds["count"].attrs["units"] == ""
     assert ds.attrs["sampling_rate_hz"] == pytest.approx(500.0, rel=1e-9)
@@ -604,11 +614,11 @@ def test_write_is_atomic(tmp_path, small_recording, monkeypatch):
 
     monkeypatch.setattr(np, "savetxt", broken)
     with pytest.raises(OSError, match="disk full"):
-        sp.write_recording(small_recording, path)
+        recordings.write_recording(small_recording, path)
     assert path.read_text() == "old content\n"  # untouched
     assert [p.name for p in tmp_path.iterdir()] == ["run.csv"]  # no temporary left
     monkeypatch.undo()
-    sp.write_recording(small_recording, path)
+    recordings.write_recording(small_recording, path)
     assert path.read_text().startswith("time [s]")
     assert [p.name for p in tmp_path.iterdir()] == ["run.csv"]
 
@@ -636,7 +646,7 @@ def write_text(path: Path, text: str) -> Path:
 def test_bad_csv_files(tmp_path, text, message):
     path = write_text(tmp_path / "bad.csv", text)
     with pytest.raises(ModelError, match=message) as info:
-        sp.read_recording(path)
+        recordings.read_recording(path)
     assert str(path) in str(info.value)
 
 
@@ -647,41 +657,41 @@ def test_bad_netcdf_files(tmp_path, small_recording):
     path = tmp_path / "uneven.nc"
     uneven.drop_attrs().to_netcdf(path, engine="h5netcdf")
     with pytest.raises(ModelError, match="not uniformly sampled") as info:
-        sp.read_recording(path)
+        recordings.read_recording(path)
     assert str(path) in str(info.value)
 
     path = tmp_path / "no_time.nc"
     xr.Dataset({"a": ("sample", np.arange(5.0))}).to_netcdf(path, engine="h5netcdf")
     with pytest.raises(ModelError, match="no 'time' coordinate") as info:
-        sp.read_recording(path)
+        recordings.read_recording(path)
     assert str(path) in str(info.value)
 
     path = write_text(tmp_path / "garbage.nc", "this is not HDF5")
     with pytest.raises(ModelError, match="cannot be read as netCDF") as info:
-        sp.read_recording(path)
+        recordings.read_recording(path)
     assert str(path) in str(info.value)
 
     with pytest.raises(ModelError, match="unknown file type"):
-        sp.read_recording(tmp_path / "run.xlsx")
+        recordings.read_recording(tmp_path / "run.xlsx")
 
 
 @needs_h5py
 def test_unknown_channel_in_file(tmp_path, small_recording):
     path = tmp_path / "run.nc"
-    sp.write_recording(small_recording, path)
+    recordings.write_recording(small_recording, path)
     with pytest.raises(ModelError, match="unknown channel 'acc2'") as info:
-        sp.read_recording(path, ["force", "acc2"])
+        recordings.read_recording(path, ["force", "acc2"])
     message = str(info.value)
     assert str(path) in message and "'force', 'acc', 'cmd'" in message
 
 
 def test_unknown_channel_names_raise_label_error(small_recording):
     with pytest.raises(LabelError, match="unknown channel 'ac'.*'force', 'acc', 'cmd'"):
-        sp.spectral_matrix(small_recording, ["force", "ac"], nperseg=64)
+        welch.spectral_matrix(small_recording, ["force", "ac"], nperseg=64)
     with pytest.raises(LabelError, match="unknown input channel 'forse'"):
-        sp.estimate(small_recording, ["forse"], ["acc"], nperseg=64)
-    G = sp.spectral_matrix(small_recording, nperseg=64)
+        spectral.estimate(small_recording, ["forse"], ["acc"], nperseg=64)
+    G = welch.spectral_matrix(small_recording, nperseg=64)
     with pytest.raises(LabelError, match="unknown output channel 'y'"):
-        sp.frf_h1(G, ["force"], ["y"])
+        coherence.frf_h1(G, ["force"], ["y"])
     with pytest.raises(LabelError, match="expected one of 'force', 'acc', 'cmd'"):
-        sp.conditioned_spectra(G, ["zz"])
+        coherence.conditioned_spectra(G, ["zz"])

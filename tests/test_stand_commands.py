@@ -11,7 +11,7 @@ import railrig
 from railrig.cli import main
 from railrig.cli.stand_commands import channel_map
 from railrig.errors import ModelError
-from railrig.identification.spectral import read_recording, write_recording
+from railrig.identification.recordings import read_recording, write_recording
 from railrig.stand.replication import running_target
 from railrig.stand.twist import twist_test
 

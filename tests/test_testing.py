@@ -16,7 +16,7 @@ import railrig
 from railrig.analysis.timeresp import simulate
 from railrig.cli import main
 from railrig.errors import InputError, LabelError, ModelError
-from railrig.identification.spectral import read_recording, write_recording
+from railrig.identification.recordings import read_recording, write_recording
 from railrig.model.modelfile import dump_model, model_from_text
 from railrig.stand.recording import record
 from railrig.stand.runtest import run_test

@@ -43,12 +43,19 @@ class InputError(RailrigError, ValueError):
     """A bad argument or bad data given to a function (not a model: see :class:`ModelError`).
 
     Examples: a 1-D signal where a (time × channel) array is needed, a recording without a
-    time axis, a negative frequency, an option outside its choices.
+    time axis, a negative frequency, an option outside its choices.  Like
+    :class:`ModelError` it may gather several :class:`Problem` s (e.g. every bad channel of a
+    recording file) and report them at once, one per line.
     """
 
-    def __init__(self, message: str, source: str | None = None):
+    def __init__(self, message: str | Sequence[Problem], source: str | None = None):
         self.source = source
-        super().__init__(message)
+        if isinstance(message, str):
+            self.problems: tuple[Problem, ...] = (Problem("", message, source),)
+            super().__init__(message)
+        else:
+            self.problems = tuple(message)
+            super().__init__(_gathered(self.problems, f" in '{source}'" if source else ""))
 
 
 @dataclass(frozen=True)
@@ -94,12 +101,17 @@ class ModelError(RailrigError, ValueError):
         super().__init__(self._message())
 
     def _message(self) -> str:
-        if len(self.problems) == 1:
-            return str(self.problems[0])
-        name = f" in model '{self.source}'" if self.source else ""
-        lines = [f"{len(self.problems)} problems{name}:"]
-        lines += [f"  {p}" for p in self.problems]
-        return "\n".join(lines)
+        return _gathered(self.problems, f" in model '{self.source}'" if self.source else "")
+
+
+def _gathered(problems: Sequence[Problem], where: str) -> str:
+    """One problem as itself; several as a count line (``where``: e.g. " in model 'x'") and
+    one indented line each."""
+    if len(problems) == 1:
+        return str(problems[0])
+    lines = [f"{len(problems)} problems{where}:"]
+    lines += [f"  {p}" for p in problems]
+    return "\n".join(lines)
 
 
 class LabelError(RailrigError, KeyError):

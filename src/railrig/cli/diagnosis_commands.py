@@ -487,7 +487,7 @@ def cmd_fault_run(args) -> int:
     from ..diagnosis import load_diagnoser
     from ..diagnosis.faults import Fault, OperatingCondition, Scenario
     from ..diagnosis.features import FeatureSet, default_feature_set, simulate_run
-    from ..identification.spectral import write_recording
+    from ..identification.recordings import write_recording
     from .common import parse_assignments
 
     model = model_from_args(args)
@@ -515,7 +515,7 @@ def cmd_fault_run(args) -> int:
 
 def cmd_diagnose(args) -> int:
     from ..diagnosis import load_diagnoser
-    from ..identification.spectral import read_recording
+    from ..identification.recordings import read_recording
 
     diag = load_diagnoser(args.diagnoser)
     rec = (read_measured(args.recording, args) if uses_measured_file(args, args.recording)

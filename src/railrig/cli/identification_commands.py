@@ -278,7 +278,7 @@ def _load_model(spec: str, set_params):
 
 def _read(path: str, args=None) -> xr.Dataset:
     """A recording (checked), or an estimate / FRF dataset written by railrig."""
-    from ..identification.spectral import read_recording
+    from ..identification.recordings import read_recording
 
     if args is not None and uses_measured_file(args, path):
         return read_measured(path, args)
@@ -339,7 +339,7 @@ def _frf_csv(result) -> str:
 
 
 def cmd_test(args) -> int:
-    from ..identification.spectral import write_recording
+    from ..identification.recordings import write_recording
     from ..stand.runtest import run_test
 
     model = model_from_args(args)
@@ -397,7 +397,7 @@ def _compare_exact(args, rec, result):
 
 def cmd_estimate(args) -> int:
     from ..identification.modalid import frf_from_dataset, plot_stability_diagram, stability_diagram
-    from ..identification.spectral import plot_estimate
+    from ..identification.spectral_plots import plot_estimate
     from ..stand.randomtest import plot_autospectra, save_dataset
 
     if args.format == "netcdf":  # the estimate itself is the result: -o FILE.nc

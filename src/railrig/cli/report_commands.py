@@ -31,7 +31,7 @@ def register(sub) -> None:
     p.add_argument("--track-class", dest="track_class", type=int, default=5,
                    help="FRA/AAR track class of the stochastic section (5 or 6; default 5)")
     p.add_argument("--recording", metavar="FILE",
-                   help="recording (netCDF/CSV, railrig.identification.spectral layout) for the "
+                   help="recording (netCDF/CSV, railrig.identification.recordings layout) for the "
                    "identification section instead of its simulated test, and the run the "
                    "diagnosis section diagnoses")
     p.add_argument("--diagnoser", metavar="FILE",

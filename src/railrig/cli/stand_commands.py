@@ -315,7 +315,7 @@ def _band(text: str | None):
 def cmd_replicate(args) -> int:
     import numpy as np
 
-    from ..identification.spectral import read_recording, write_recording
+    from ..identification.recordings import read_recording, write_recording
     from ..sources import load_model
     from ..stand.replication import (
         ActuatorLimits,

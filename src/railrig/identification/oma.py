@@ -342,7 +342,7 @@ def fdd(recording: xr.Dataset, channels: Sequence[str] | None = None, *, nperseg
         the bin of the peak), ``frequency`` [mode] (Hz, EFDD natural frequency),
         ``damping_ratio`` [mode] (EFDD), ``shape`` [mode, channel] (complex, largest 1).
     """
-    from .spectral import spectral_matrix
+    from .welch import spectral_matrix
 
     y, names = _data(recording, channels)
     G = spectral_matrix(recording, names, nperseg=nperseg, window="hann", overlap=0.5,

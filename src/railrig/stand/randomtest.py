@@ -140,7 +140,7 @@ def random_test(model: Model | StateSpace, desc: TestDescription, *,
     Returns
     -------
     xarray.Dataset
-        The recording (see :mod:`railrig.identification.spectral`); its attributes hold the test
+        The recording (see :mod:`railrig.identification.recordings`); its attributes hold the test
         description (``test_description``, JSON) and ``method = "random"``.
 
     Raises
@@ -345,7 +345,7 @@ def plan_record_length(target_error: float, coherence: float, *, nperseg: int,
     Inverts Bendat & Piersol's ``ε = √((1 − γ²)/(2 γ² n))`` with ``n = n_d − q + 1``
     (``q`` inputs) for the number of effective averages ``n_d``, then finds the number of
     Welch segments ``K`` whose effective average count (overlap included, see
-    :func:`railrig.identification.spectral.effective_averages`) reaches it.
+    :func:`railrig.identification.welch.effective_averages`) reaches it.
 
     Parameters
     ----------
@@ -373,7 +373,7 @@ def plan_record_length(target_error: float, coherence: float, *, nperseg: int,
     InputError
         For arguments outside their ranges.
     """
-    from ..identification.spectral import effective_averages
+    from ..identification.welch import effective_averages
 
     if not (0 < coherence <= 1 and target_error > 0 and 0 <= overlap < 1 and nperseg >= 2):
         raise InputError("plan_record_length needs 0 < coherence <= 1, target_error > 0, "

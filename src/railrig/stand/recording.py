@@ -3,10 +3,10 @@
 :func:`record` turns drive sequences into the recording of a test described by a
 :class:`~railrig.stand.testing.TestDescription`: an :class:`xarray.Dataset` over ``time``, one
 variable per channel with ``units`` and ``kind`` = ``"input"``, ``"output"`` or ``"drive"``
-(the layout of :mod:`railrig.identification.spectral`), ready for
+(the layout of :mod:`railrig.identification.recordings`), ready for
 :func:`railrig.identification.spectral.estimate` and
-:func:`railrig.identification.spectral.write_recording` (netCDF).  The same estimators read measured
-recordings in the same layout.
+:func:`railrig.identification.recordings.write_recording` (netCDF).  The same estimators read
+measured recordings in the same layout.
 
 Sampling model
 --------------
@@ -111,10 +111,10 @@ def record(system: Model | StateSpace, desc: TestDescription, drive: np.ndarray,
     Returns
     -------
     xarray.Dataset
-        The recording (layout of :mod:`railrig.identification.spectral`), ``n_steps / oversampling``
-        samples at ``desc.sampling_rate_hz``, time starting at 0 s.
+        The recording (layout of :mod:`railrig.identification.recordings`),
+        ``n_steps / oversampling`` samples at ``desc.sampling_rate_hz``, time starting at 0 s.
     """
-    from ..identification.spectral import recording_from_arrays
+    from ..identification.recordings import recording_from_arrays
 
     system = as_system(system)
     table, out_rows = _measured_signals(system, desc)

@@ -123,7 +123,7 @@ def target_from_recording(recording: xr.Dataset, channels: Sequence[str] | None 
                           channel_map: Mapping[str, str] | None = None,
                           remove_mean: bool = True) -> xr.Dataset:
     """Control-channel targets from a recording
-    (:func:`railrig.identification.spectral.read_recording`).
+    (:func:`railrig.identification.recordings.read_recording`).
 
     Parameters
     ----------
