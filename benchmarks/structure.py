@@ -33,7 +33,7 @@ import scipy.linalg as sla
 import slycot
 
 import railrig
-from railrig.analysis.structure import controllable_subspace, structure_analysis
+from railrig.analysis.controllability import controllable_subspace, structure_analysis
 
 
 def star_document(n_branch: int, m: float = 100.0, k: float = 1.0e5, c: float = 40.0) -> dict:

@@ -17,8 +17,8 @@ import pytest
 import railrig
 from gallery import free_pair, grounded_pair, single_dof
 from matching import assert_same_spectrum
+from railrig.analysis.gramians import gramians
 from railrig.analysis.reduction import balanced_truncation
-from railrig.analysis.structure import gramians
 from railrig.equations.spectrum import (
     SpectrumWarning,
     require_asymptotic_stability,

@@ -17,16 +17,15 @@ import scipy.linalg as sla
 
 import railrig
 from gallery import bounce_pitch, two_mass_chain
-from railrig.analysis.structure import (
+from railrig.analysis.controllability import (
     combine_inputs,
     controllable_subspace,
-    gramians,
     kalman_decomposition,
-    rank_actuators,
-    rank_sensors,
     structure_analysis,
-    subsystems,
 )
+from railrig.analysis.coupling import subsystems
+from railrig.analysis.gramians import gramians
+from railrig.analysis.placement import rank_actuators, rank_sensors
 from railrig.cli import main
 from railrig.errors import AnalysisError, InputError, LabelError
 
@@ -440,7 +439,7 @@ def test_nearly_defective_pair_judged_as_one_cluster(drive, expected):
 def test_single_input_staircase_matches_householder_loop(n):
     # the one-input fast path (Hessenberg reduction) against the general Householder loop of
     # the same staircase (a second, zero input column forces the loop: it adds no direction)
-    from railrig.analysis.structure import balance, staircase
+    from railrig.analysis.controllability import balance, staircase
 
     sys = railrig.state_space(railrig.model_from_dict(chain_document(n)))
     bal = balance(sys.A, sys.B, sys.C)

@@ -7,19 +7,15 @@ import sys
 
 import numpy as np
 
+from ..analysis.controllability import RANK_TOL, structure_analysis
+from ..analysis.coupling import subsystems
+from ..analysis.placement import rank_actuators, rank_sensors
 from ..analysis.reduction import balanced_truncation, compare, guyan, lock, modal_truncation
 from ..analysis.sensitivity import (
     eigen_sensitivity,
     frequency_response_derivative,
     parameter_units,
     real_eigenvalue_sensitivity,
-)
-from ..analysis.structure import (
-    RANK_TOL,
-    rank_actuators,
-    rank_sensors,
-    structure_analysis,
-    subsystems,
 )
 from ..equations.statespace import state_space
 from ..errors import InputError

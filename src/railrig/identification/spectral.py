@@ -11,9 +11,10 @@ layout of :mod:`railrig.identification.recordings`.  Its pieces live in their ow
 * :mod:`railrig.identification.uncertainty`: the random and bias errors;
 * :mod:`railrig.identification.spectral_plots`: the plot of an estimate.
 
-``read_recording``, ``recording_from_arrays`` and ``spectral_matrix`` are also importable from
-here, for the callers in ``report/`` and ``diagnosis/``; new code imports them from their own
-modules (:mod:`~railrig.identification.recordings`, :mod:`~railrig.identification.welch`).
+``read_recording``, ``write_recording``, ``recording_from_arrays`` and ``spectral_matrix`` are
+also importable from here, for the callers in ``report/`` and ``diagnosis/`` and their tests; new
+code imports them from their own modules (:mod:`~railrig.identification.recordings`,
+:mod:`~railrig.identification.welch`).
 
 Reference: J. S. Bendat and A. G. Piersol, *Random Data: Analysis and Measurement Procedures*,
 4th ed., Wiley, 2010, chapters 7 (multiple-input/output relationships), 8 and 9 (statistical
@@ -40,7 +41,7 @@ from .coherence import (
     partial_coherence,
     partial_coherence_order_free,
 )
-from .recordings import read_recording, recording_from_arrays
+from .recordings import read_recording, recording_from_arrays, write_recording
 from .uncertainty import (
     coherence_error,
     coherence_significance,
@@ -61,6 +62,7 @@ __all__ = [
     # importable from here for the callers in report/ and diagnosis/; defined in recordings
     # and welch
     "read_recording",
+    "write_recording",
     "recording_from_arrays",
     "spectral_matrix",
 ]

@@ -366,7 +366,7 @@ def reachable_residual(system: StateSpace, drives: Sequence[str], channels: Sequ
     that the projection does not depend on their units).  Returns the residual (n, channels)
     in the channels' units and the dimension of the reachable range.
     """
-    from ..analysis.structure import controllable_subspace
+    from ..analysis.controllability import controllable_subspace
 
     sub = system.select(inputs=list(drives), outputs=list(channels))
     nc, T, bal = controllable_subspace(sub.A, sub.B)
