@@ -17,7 +17,7 @@ import pytest
 import yaml
 
 import railrig
-from railrig.errors import LabelError, ModelError
+from railrig.errors import InputError, LabelError
 from railrig.identification.correlation import (
     correlate,
     measured_frf,
@@ -149,5 +149,5 @@ def test_measured_frf_scaled_by_the_map(chain, tmp_path):
         {"file": "1:+Z", "output": "z1", "unit": "m/s"},
         {"file": "2:+Z", "output": "z2", "unit": "mm"},
         {"file": "1:+Z'", "input": "F1", "unit": "kN"}]}))
-    with pytest.raises(ModelError, match="model channel 'z1' is in 'm'"):
+    with pytest.raises(InputError, match="model channel 'z1' is in 'm'"):
         measured_frf(path, bad, model=chain)

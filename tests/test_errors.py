@@ -17,7 +17,20 @@ def test_the_tree():
     assert not issubclass(InputError, ModelError) and not issubclass(ModelError, InputError)
     assert issubclass(LabelError, KeyError) and issubclass(AnalysisError, RuntimeError)
     err = InputError("bad", source="x.csv")
-    assert str(err) == "bad" and err.source == "x.csv"
+    assert str(err) == "x.csv: bad" and err.source == "x.csv"  # as ModelError prints a source
+    assert str(InputError("bad")) == "bad"
+
+
+def test_input_errors_gather_problems_like_model_errors():
+    from railrig.errors import Problem
+
+    problems = [Problem("a", "is NaN at sample 3", "run.csv", 4), Problem("b", "no unit")]
+    err = InputError(problems, source="run.csv")
+    assert err.problems == tuple(problems)
+    assert str(err) == "2 problems in 'run.csv':\n  run.csv:4: a: is NaN at sample 3\n  b: no unit"
+    assert str(InputError(problems[:1])) == "run.csv:4: a: is NaN at sample 3"
+    # the model error's wording is unchanged by the shared formatter
+    assert str(ModelError(problems, source="m.yaml")).startswith("2 problems in model 'm.yaml':")
 
 
 def test_bad_arguments_are_input_errors():

@@ -16,7 +16,7 @@ import xarray as xr
 import yaml
 
 import railrig
-from railrig.errors import ModelError
+from railrig.errors import InputError
 from railrig.identification.formats import RawChannel, read_channels, read_modes
 from railrig.identification.preprocess import align, clipped_samples, delay_values
 from railrig.identification.recordings import read_recording
@@ -48,7 +48,7 @@ def test_real_uff58b_microphone_record():
 
 
 def test_real_testlab_export_has_no_time_history():
-    with pytest.raises(ModelError, match=r"TestLab_161_164_18_15_82.uff: no time-history"):
+    with pytest.raises(InputError, match=r"TestLab_161_164_18_15_82.uff: no time-history"):
         read_recording(DATA / "TestLab_161_164_18_15_82.uff")
 
 
@@ -276,7 +276,7 @@ def test_dimension_mismatch_names_both_sides(tmp_path):
 
     cmap = channel_map_from_dict({"format": "railrig-channels/1", "channels": [
         {"file": "a1", "output": "disp"}]}, "map.yaml")
-    with pytest.raises(ModelError, match=r"acc.csv: map.yaml channels\[0\]: file channel 'a1' "
+    with pytest.raises(InputError, match=r"acc.csv: map.yaml channels\[0\]: file channel 'a1' "
                        r"is in "
                        r"'g' .*\[length\] / \[time\] \*\* 2.* model channel 'disp' is in "
                        r"'m' \(\[length\]\)"):
@@ -289,7 +289,7 @@ def test_channel_map_problems_all_at_once(tmp_path):
     bad = {"format": "railrig-channels/1", "channels": [
         {"file": "a1", "unit": "blarg/s", "sign": 2},
         {"output": "acc", "gain": 3}]}
-    with pytest.raises(ModelError) as info:
+    with pytest.raises(InputError) as info:
         channel_map_from_dict(bad, "map.yaml")
     text = str(info.value)
     assert "channels[0].unit: unknown unit 'blarg/s'" in text
@@ -303,11 +303,11 @@ def test_unknown_file_channel_and_model_output(tmp_path):
 
     cmap = channel_map_from_dict({"format": "railrig-channels/1", "channels": [
         {"file": "a9", "output": "acc"}]})
-    with pytest.raises(ModelError, match=r"no channel 'a9' in the file; it has 'a1', 'f1'"):
+    with pytest.raises(InputError, match=r"no channel 'a9' in the file; it has 'a1', 'f1'"):
         read_recording(_csv(tmp_path), cmap)
     cmap = channel_map_from_dict({"format": "railrig-channels/1", "channels": [
         {"file": "a1", "output": "accel"}]})
-    with pytest.raises(ModelError, match=r"unknown model output 'accel'; expected one of "
+    with pytest.raises(InputError, match=r"unknown model output 'accel'; expected one of "
                        r"'acc', 'disp'"):
         read_recording(_csv(tmp_path), cmap, model=_acc_model())
 
@@ -357,7 +357,7 @@ def test_nan_dropouts_error_or_fill(tmp_path):
 
     path = tmp_path / "gap.mat"
     scipy.io.savemat(str(path), {"time": t, "acc": x})
-    with pytest.raises(ModelError, match=r"gap.mat: channel 'acc': 3 sample\(s\) are NaN .* "
+    with pytest.raises(InputError, match=r"gap.mat: channel 'acc': 3 sample\(s\) are NaN .* "
                        r"first at sample 40; choose a fill policy"):
         read_recording(path)
     rec = read_recording(path, fill="linear")
@@ -376,11 +376,11 @@ def test_clipping_detected():
 def test_bad_files_name_file_and_what(tmp_path):
     path = tmp_path / "broken.mf4"
     path.write_bytes(b"MDF     4.10    garbage")
-    with pytest.raises(ModelError, match=r"broken.mf4: cannot be read as ASAM MDF"):
+    with pytest.raises(InputError, match=r"broken.mf4: cannot be read as ASAM MDF"):
         read_channels(path)
     path = tmp_path / "broken.uff"
     path.write_text("    -1\n    58\nnot a dataset\n    -1\n")
-    with pytest.raises(ModelError, match=r"broken.uff: dataset 1 \(type 58\): cannot be read"):
+    with pytest.raises(InputError, match=r"broken.uff: dataset 1 \(type 58\): cannot be read"):
         read_recording(path)
 
 

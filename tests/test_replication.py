@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import railrig
-from railrig.errors import LabelError, ModelError
+from railrig.errors import InputError, LabelError
 from railrig.identification.recordings import recording_from_arrays
 from railrig.model.modelfile import model_from_dict
 from railrig.stand.randomtest import discrete_frequency_response
@@ -224,7 +224,7 @@ def test_inverse_frf_rules():
                                np.diag([1 / (1 + 1e-6), 1e-4 / (1e-8 + 1e-6)]), rtol=1e-12)
     band = inverse_frf(H, band=(1.5, 3.0))
     assert np.all(band.values[:, :, 1] == 0)
-    with pytest.raises(ModelError, match="inversion method 'lu'"):
+    with pytest.raises(InputError, match="inversion method 'lu'"):
         inverse_frf(H, method="lu")
 
 
@@ -232,9 +232,9 @@ def test_bad_input():
     model = _wagon(1)
     rec = recording_from_arrays(np.arange(600) / 100.0, {"a_floor_front_z": np.ones(600)})
     target = target_from_recording(rec)
-    with pytest.raises(ModelError, match="gain must be in"):
+    with pytest.raises(InputError, match="gain must be in"):
         replicate(model, target, gain=0.0)
-    with pytest.raises(ModelError, match="shorter than one frame"):
+    with pytest.raises(InputError, match="shorter than one frame"):
         replicate(model, target, nperseg=1024, frf="exact")
     with pytest.raises(LabelError, match="control channel"):
         target_from_recording(rec, ["a_floor_rear_z"])

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import railrig
-from railrig.errors import LabelError, ModelError
+from railrig.errors import InputError, LabelError, ModelError
 from railrig.model.modelfile import model_from_dict
 from railrig.stand.rotation import rotation_loop, rotation_test
 from railrig.stand.twist import GRAVITY
@@ -113,5 +113,5 @@ def test_bad_input():
         rotation_test(coach, 0.01, bogie="bogie_9")
     with pytest.raises(ModelError, match="no wheelsets on the wheel supports"):
         rotation_test(coach, 0.01, bogie="carbody")
-    with pytest.raises(ModelError, match="frequency and amplitude must be > 0"):
+    with pytest.raises(InputError, match="frequency and amplitude must be > 0"):
         rotation_loop(rotation_test(coach, 0.01), 0.01, 0.0)

@@ -22,7 +22,7 @@ import pytest
 import scipy.signal as sg
 import xarray as xr
 
-from railrig.errors import InputError, LabelError, ModelError
+from railrig.errors import InputError, LabelError
 from railrig.identification import (
     coherence,
     recordings,
@@ -561,9 +561,9 @@ def test_recording_layout(small_recording):
                                                                    "kind": "input"}
     with pytest.raises(LabelError, match="'force'"):
         recordings.recording_from_arrays(ds.time, {"force": ds.force}, units={"forse": "N"})
-    with pytest.raises(ModelError, match="kind must be one of"):
+    with pytest.raises(InputError, match="kind must be one of"):
         recordings.recording_from_arrays(ds.time, {"force": ds.force}, kinds={"force": "sensor"})
-    with pytest.raises(ModelError, match="shape"):
+    with pytest.raises(InputError, match="shape"):
         recordings.recording_from_arrays(ds.time, {"force": ds.force[:-1]})
     # A hand-made dataset is checked before use: a NaN in a channel is named, not propagated.
     broken = ds.copy(deep=True)
@@ -645,7 +645,7 @@ def write_text(path: Path, text: str) -> Path:
 )
 def test_bad_csv_files(tmp_path, text, message):
     path = write_text(tmp_path / "bad.csv", text)
-    with pytest.raises(ModelError, match=message) as info:
+    with pytest.raises(InputError, match=message) as info:
         recordings.read_recording(path)
     assert str(path) in str(info.value)
 
@@ -656,22 +656,22 @@ def test_bad_netcdf_files(tmp_path, small_recording):
         time=("time", small_recording.time.values ** 1.01, {"units": "s"}))
     path = tmp_path / "uneven.nc"
     uneven.drop_attrs().to_netcdf(path, engine="h5netcdf")
-    with pytest.raises(ModelError, match="not uniformly sampled") as info:
+    with pytest.raises(InputError, match="not uniformly sampled") as info:
         recordings.read_recording(path)
     assert str(path) in str(info.value)
 
     path = tmp_path / "no_time.nc"
     xr.Dataset({"a": ("sample", np.arange(5.0))}).to_netcdf(path, engine="h5netcdf")
-    with pytest.raises(ModelError, match="no 'time' coordinate") as info:
+    with pytest.raises(InputError, match="no 'time' coordinate") as info:
         recordings.read_recording(path)
     assert str(path) in str(info.value)
 
     path = write_text(tmp_path / "garbage.nc", "this is not HDF5")
-    with pytest.raises(ModelError, match="cannot be read as netCDF") as info:
+    with pytest.raises(InputError, match="cannot be read as netCDF") as info:
         recordings.read_recording(path)
     assert str(path) in str(info.value)
 
-    with pytest.raises(ModelError, match="unknown file type"):
+    with pytest.raises(InputError, match="unknown file type"):
         recordings.read_recording(tmp_path / "run.xlsx")
 
 
@@ -679,7 +679,7 @@ def test_bad_netcdf_files(tmp_path, small_recording):
 def test_unknown_channel_in_file(tmp_path, small_recording):
     path = tmp_path / "run.nc"
     recordings.write_recording(small_recording, path)
-    with pytest.raises(ModelError, match="unknown channel 'acc2'") as info:
+    with pytest.raises(InputError, match="unknown channel 'acc2'") as info:
         recordings.read_recording(path, ["force", "acc2"])
     message = str(info.value)
     assert str(path) in message and "'force', 'acc', 'cmd'" in message

@@ -10,7 +10,7 @@ import pytest
 import railrig
 from railrig.cli import main
 from railrig.cli.stand_commands import channel_map
-from railrig.errors import ModelError
+from railrig.errors import InputError
 from railrig.identification.recordings import read_recording, write_recording
 from railrig.stand.replication import running_target
 from railrig.stand.twist import twist_test
@@ -101,7 +101,7 @@ def test_channel_map_forms(tmp_path):
     assert channel_map("x=a, y=b") == (["a", "b"], {"x": "a", "y": "b"})
     bad = tmp_path / "m.yaml"
     bad.write_text("- a\n- b\n")
-    with pytest.raises(ModelError, match="expected a mapping of recorded channel names"):
+    with pytest.raises(InputError, match="expected a mapping of recorded channel names"):
         channel_map(str(bad))
 
 

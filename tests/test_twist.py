@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import railrig
-from railrig.errors import LabelError, ModelError
+from railrig.errors import InputError, LabelError, ModelError
 from railrig.model.modelfile import model_from_dict
 from railrig.stand.twist import (
     GRAVITY,
@@ -321,7 +321,7 @@ def test_bad_input():
     coach = railrig.load_model("coach")
     with pytest.raises(ModelError, match=r"base 2.5 m matches no pair of axle groups.*2.56"):
         twist_test(coach, 5.0, 2.5)
-    with pytest.raises(ModelError, match="twist pattern 'zigzag': expected one of wheel"):
+    with pytest.raises(InputError, match="twist pattern 'zigzag': expected one of wheel"):
         twist_test(coach, 5.0, pattern="zigzag")
     with pytest.raises(ModelError, match="servo-hydraulic actuators"):
         stand_supports(railrig.load_model("freight-wagon-hydraulic-stand"))

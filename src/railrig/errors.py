@@ -49,13 +49,11 @@ class InputError(RailrigError, ValueError):
     """
 
     def __init__(self, message: str | Sequence[Problem], source: str | None = None):
+        if isinstance(message, str):  # with a source: "source: message", as a Problem prints
+            message = [Problem("", message, source)]
+        self.problems: tuple[Problem, ...] = tuple(message)
         self.source = source
-        if isinstance(message, str):
-            self.problems: tuple[Problem, ...] = (Problem("", message, source),)
-            super().__init__(message)
-        else:
-            self.problems = tuple(message)
-            super().__init__(_gathered(self.problems, f" in '{source}'" if source else ""))
+        super().__init__(_gathered(self.problems, f" in '{source}'" if source else ""))
 
 
 @dataclass(frozen=True)

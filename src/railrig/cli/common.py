@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError, ModelError
+from ..errors import InputError
 from ..io import atomic_write_bytes, atomic_write_text, check_output_path
 from ..io.jsonable import to_plain
 from ..library import defaults as library_defaults
@@ -69,10 +69,10 @@ REQUIRED_DEFAULT = "grammar_required"
 
 
 def check_required(args) -> None:
-    """Raise :class:`ModelError` if the command's required result file was not given."""
+    """Raise :class:`InputError` if the command's required result file was not given."""
     need = getattr(args, REQUIRED_DEFAULT, None)
     if need and not getattr(args, need[0], None):
-        raise ModelError(f"railrig {args.command} needs {need[1]} (where to write the result)")
+        raise InputError(f"railrig {args.command} needs {need[1]} (where to write the result)")
 
 
 class DeprecatedAlias(argparse.Action):

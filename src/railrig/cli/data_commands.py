@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..errors import ModelError
+from ..errors import InputError, ModelError
 from ..io.jsonable import to_json
 from .common import (
     add_format_argument,
@@ -122,7 +122,7 @@ def uses_measured_file(args, path: str | None = None) -> bool:
 
     try:
         return detect_format(path) in FORMATS
-    except ModelError:
+    except InputError:
         return False
 
 
@@ -137,16 +137,16 @@ def read_measured(path: str, args, model=None) -> xr.Dataset:
     from ..identification.recordings import read_recording
 
     if not Path(path).exists():
-        raise ModelError(f"no such file: {path}")
+        raise InputError(f"no such file: {path}")
     if args.channels and not Path(args.channels).exists():
-        raise ModelError(f"no such channel map: {args.channels}")
+        raise InputError(f"no such channel map: {args.channels}")
     from ..identification.formats import detect_format, read_frf
 
     kind = detect_format(path, args.file_format)
     if kind == "uff":
         try:
             read_frf(path)
-        except ModelError:
+        except InputError:
             pass  # no FRF: a time history
         else:
             from ..identification.correlation import measured_frf
@@ -228,14 +228,14 @@ def _save_modes(modes: xr.Dataset, path: str, args) -> None:
                               "shape") if v in modes]]
     if Path(path).suffix.lower() in (".uff", ".unv"):
         if not args.channels:
-            raise ModelError("--save-modes .uff needs node numbers: give --channels MAP with "
+            raise InputError("--save-modes .uff needs node numbers: give --channels MAP with "
                              "node and uff_direction for each channel")
         from ..identification.channelmap import load_channel_map
 
         points = load_channel_map(args.channels).points()
         missing = [c for c in keep["channel"].values if str(c) not in points]
         if missing:
-            raise ModelError(f"{args.channels}: no node/uff_direction for channel(s) "
+            raise InputError(f"{args.channels}: no node/uff_direction for channel(s) "
                              + ", ".join(map(str, missing)))
         names = [f"{points[str(c)][0]}:{_direction_label(points[str(c)][1])}"
                  for c in keep["channel"].values]
@@ -259,15 +259,15 @@ def _read_modes_file(path: str) -> xr.Dataset:
 
     p = Path(path)
     if not p.exists():
-        raise ModelError(f"no such file: {path}")
+        raise InputError(f"no such file: {path}")
     if p.suffix.lower() in (".nc", ".nc4", ".h5"):
         try:
             with xr.open_dataset(p, engine="h5netcdf") as opened:
                 ds = opened.load()
         except (OSError, ValueError) as err:
-            raise ModelError(f"{path}: cannot be read as netCDF: {err}") from err
+            raise InputError(f"{path}: cannot be read as netCDF: {err}") from err
         if "shape_real" not in ds or "frequency" not in ds:
-            raise ModelError(f"{path}: expected variables frequency, shape_real, shape_imag "
+            raise InputError(f"{path}: expected variables frequency, shape_real, shape_imag "
                              "(as written by identify --output-only --save-modes)")
         ds["shape"] = ds["shape_real"] + 1j * ds["shape_imag"]
         return ds.drop_vars(["shape_real", "shape_imag"])
@@ -425,7 +425,7 @@ def cmd_export(args) -> int:
     )
 
     if not args.output_file:
-        raise ModelError("export writes a file: give -o FILE")
+        raise InputError("export writes a file: give -o FILE")
     model = model_from_args(args)
     if args.format == "mat":
         if args.what == "matrices":

@@ -229,7 +229,7 @@ def _plot_target(args) -> tuple[str, str]:
         print(f"railrig: note: '--plot {values[0]} FILE' is deprecated, use '--plot FILE "
               f"--plot-kind {values[0]}'", file=sys.stderr)
         return values[0], values[1]
-    raise ModelError(f"--plot {' '.join(values)}: expected one FILE (and --plot-kind "
+    raise InputError(f"--plot {' '.join(values)}: expected one FILE (and --plot-kind "
                      "bode|nyquist)")
 
 
@@ -238,7 +238,7 @@ def refuse_zero_frequency(system, f: np.ndarray, name: str) -> None:
     there is unbounded (1/(m s²) of a free mass), and a computed number would be rounding
     noise (~1e29), so the grid is refused with the reason."""
     if np.any(f == 0) and singular_state_matrix(system):
-        raise ModelError(f"0 Hz in the frequency grid: model '{name}' has rigid-body modes "
+        raise InputError(f"0 Hz in the frequency grid: model '{name}' has rigid-body modes "
                          "(A is singular), so the response at 0 Hz is unbounded; start the "
                          "grid above 0 Hz, e.g. --frequency 0.01:30:300")
 

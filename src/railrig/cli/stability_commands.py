@@ -51,7 +51,7 @@ def register(sub) -> None:
 def cmd_stability(args) -> int:
     speeds = args.speed
     if len(speeds) < 2:
-        raise ModelError(f"--speed {speeds[0]:g}: the critical speed needs at least 2 speeds; "
+        raise InputError(f"--speed {speeds[0]:g}: the critical speed needs at least 2 speeds; "
                          "give VMIN:VMAX:N or V1,V2,...")
     model = model_from_args(args)
     if "wheelsets" not in model.extensions:

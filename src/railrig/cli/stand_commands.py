@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..errors import ModelError
+from ..errors import InputError
 from ..io.jsonable import to_json
 from .common import (
     add_model_argument,
@@ -161,7 +161,7 @@ def _base(text: str):
     try:
         return float(text)
     except ValueError as err:
-        raise ModelError(f"--base '{text}': expected 'wheelbase', 'centres' or a length in "
+        raise InputError(f"--base '{text}': expected 'wheelbase', 'centres' or a length in "
                          "m") from err
 
 
@@ -220,7 +220,7 @@ def cmd_rotation(args) -> int:
     res = rotation_test(model, args.angle, args.rate, bogie=args.bogie, limit=args.limit)
     loop = None
     if args.plot and args.loop_frequency is None:
-        raise ModelError("--plot draws the moment-angle loop: give --loop-frequency too")
+        raise InputError("--plot draws the moment-angle loop: give --loop-frequency too")
     if args.loop_frequency is not None:
         loop = rotation_loop(res, abs(args.angle), args.loop_frequency)
     if args.format == "json":
@@ -282,19 +282,19 @@ def channel_map(text: str) -> tuple[list[str], dict[str, str] | None]:
         try:
             raw = yaml.safe_load(path.read_text(encoding="utf-8"))
         except yaml.YAMLError as err:
-            raise ModelError(f"{path}: not a JSON/YAML channel map: {err}") from err
+            raise InputError(f"{path}: not a JSON/YAML channel map: {err}") from err
         if not isinstance(raw, dict) or not raw or not all(
                 isinstance(k, str) and isinstance(v, str) for k, v in raw.items()):
-            raise ModelError(f"{path}: expected a mapping of recorded channel names to model "
+            raise InputError(f"{path}: expected a mapping of recorded channel names to model "
                              "output names")
         return list(raw.values()), dict(raw)
     items = [s.strip() for s in text.split(",") if s.strip()]
     if not items:
-        raise ModelError("--channels: expected at least one model output")
+        raise InputError("--channels: expected at least one model output")
     if any("=" in s for s in items):
         bad = [s for s in items if s.count("=") != 1]
         if bad:
-            raise ModelError(f"--channels: expected RECORDED=OUTPUT pairs, got {bad[0]!r}")
+            raise InputError(f"--channels: expected RECORDED=OUTPUT pairs, got {bad[0]!r}")
         pairs = dict(s.split("=", 1) for s in items)
         return list(pairs.values()), pairs
     return items, None
@@ -306,9 +306,9 @@ def _band(text: str | None):
     try:
         lo, hi = (float(v) for v in text.split(":"))
     except ValueError as err:
-        raise ModelError(f"--band '{text}': expected FMIN:FMAX in Hz, e.g. 0.5:20") from err
+        raise InputError(f"--band '{text}': expected FMIN:FMAX in Hz, e.g. 0.5:20") from err
     if not 0 < lo < hi:
-        raise ModelError(f"--band '{text}': expected 0 < FMIN < FMAX")
+        raise InputError(f"--band '{text}': expected 0 < FMIN < FMAX")
     return lo, hi
 
 
@@ -328,12 +328,12 @@ def cmd_replicate(args) -> int:
     channels, mapping = channel_map(args.channels)
     if args.target_file == "running":
         if args.speed is None or not args.speed > 0:
-            raise ModelError("--target running needs --speed V (m/s, > 0)")
+            raise InputError("--target running needs --speed V (m/s, > 0)")
         target = running_target(model, args.speed, channels, duration=args.duration, fs=args.fs,
                                 seed=args.seed)
     else:
         if not Path(args.target_file).is_file():
-            raise ModelError(f"--target '{args.target_file}': no such file")
+            raise InputError(f"--target '{args.target_file}': no such file")
         target = target_from_recording(read_recording(args.target_file), channels,
                                        channel_map=mapping)
     true_rig = None
@@ -344,7 +344,7 @@ def cmd_replicate(args) -> int:
             true_rig = true_rig.with_parameters(changes)
     rms = {c: float(np.sqrt(np.mean(target[c].values ** 2))) for c in channels}
     if not args.noise >= 0:
-        raise ModelError(f"--noise must be >= 0 (got {args.noise})")
+        raise InputError(f"--noise must be >= 0 (got {args.noise})")
     noise = {c: args.noise * rms[c] for c in channels}
 
     def progress(it: int, errors: dict[str, float]) -> None:

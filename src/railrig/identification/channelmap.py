@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ModelError, Problem
+from ..errors import InputError, Problem
 
 __all__ = ["FORMAT", "ChannelSpec", "ChannelMap", "load_channel_map", "channel_map_from_dict",
            "to_si", "si_unit", "same_dimension"]
@@ -78,7 +78,7 @@ def _quantity(unit: str, where: str):
         return _registry().Quantity(1.0, _normalise_unit(unit))
     except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError,
             AttributeError, TypeError, ValueError, AssertionError) as exc:
-        raise ModelError([Problem(where, f"unknown unit '{unit}' ({exc})")]) from exc
+        raise InputError([Problem(where, f"unknown unit '{unit}' ({exc})")]) from exc
 
 
 def to_si(unit: str, where: str = "unit") -> tuple[float, str]:
@@ -174,7 +174,7 @@ def channel_map_from_dict(raw: Any, source: str | None = None) -> ChannelMap:
 
     problems: list[Problem] = []
     if not isinstance(raw, Mapping):
-        raise ModelError("a channel map must be a mapping with 'format' and 'channels'",
+        raise InputError("a channel map must be a mapping with 'format' and 'channels'",
                          source=source)
     if raw.get("format") != FORMAT:
         problems.append(Problem("format", f"expected '{FORMAT}', got {raw.get('format')!r}",
@@ -187,7 +187,7 @@ def channel_map_from_dict(raw: Any, source: str | None = None) -> ChannelMap:
     if not isinstance(entries, list) or not entries:
         problems.append(Problem("channels", "expected a non-empty list of channel entries",
                                 source))
-        raise ModelError(problems, source=source)
+        raise InputError(problems, source=source)
     specs: list[ChannelSpec] = []
     for k, entry in enumerate(entries):
         where = f"channels[{k}]"
@@ -248,7 +248,7 @@ def channel_map_from_dict(raw: Any, source: str | None = None) -> ChannelMap:
         if "unit" in values:
             try:
                 _quantity(values["unit"], f"{where}.unit")
-            except ModelError as exc:
+            except InputError as exc:
                 problems.extend(Problem(p.path, p.message, source) for p in exc.problems)
         specs.append(ChannelSpec(**values))
     labels = [s.label for s in specs]
@@ -256,7 +256,7 @@ def channel_map_from_dict(raw: Any, source: str | None = None) -> ChannelMap:
         problems.append(Problem("channels", f"two entries give the recording channel "
                                 f"'{label}'", source))
     if problems:
-        raise ModelError(problems, source=source)
+        raise InputError(problems, source=source)
     return ChannelMap(tuple(specs), source)
 
 
@@ -271,7 +271,7 @@ def load_channel_map(path: str | os.PathLike) -> ChannelMap:
     try:
         raw = json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
     except (yaml.YAMLError, json.JSONDecodeError) as exc:
-        raise ModelError(f"cannot be parsed: {exc}", source=str(path)) from exc
+        raise InputError(f"cannot be parsed: {exc}", source=str(path)) from exc
     return channel_map_from_dict(raw, str(path))
 
 
@@ -328,13 +328,13 @@ def resolve(spec: ChannelSpec, model, table=None
         want = "output" if spec.output else "input"
         if target not in table or table[target]["kind"] != want:
             names = ", ".join(f"'{n}'" for n, v in table.items() if v["kind"] == want)
-            raise ModelError([Problem(f"{spec.where}.{want}", f"unknown model {want} "
+            raise InputError([Problem(f"{spec.where}.{want}", f"unknown model {want} "
                                       f"'{target}'; expected one of {names}", source)])
     elif spec.body:
         found = _by_point(spec, table)
         if len(found) != 1:
             what = "no" if not found else f"{len(found)} ({', '.join(found)})"
-            raise ModelError([Problem(spec.where, f"{what} model output on body '{spec.body}' "
+            raise InputError([Problem(spec.where, f"{what} model output on body '{spec.body}' "
                                       f"at point {list(spec.point)} along "
                                       f"{list(spec.direction)}"
                                       + (f" of type {spec.type}" if spec.type else ""),
@@ -348,9 +348,9 @@ def resolve(spec: ChannelSpec, model, table=None
 
 def check_dimension(spec: ChannelSpec, unit: str, model_name: str, model_unit: str,
                     source: str | None) -> None:
-    """ModelError when ``unit`` (the file channel's) and the model channel's differ."""
+    """InputError when ``unit`` (the file channel's) and the model channel's differ."""
     if model_unit and not same_dimension(unit or "1", model_unit):
-        raise ModelError([Problem(
+        raise InputError([Problem(
             spec.where, f"file channel '{spec.file}' is in '{unit or 'no unit'}' "
             f"({_quantity(unit or '1', spec.where).dimensionality}) but model channel "
             f"'{model_name}' is in '{model_unit}' "
@@ -389,7 +389,7 @@ def map_channels(raw: Sequence, cmap: ChannelMap, model=None, source: str | None
             if model_unit is not None:
                 check_dimension(spec, unit, target, model_unit, source)
                 si = model_unit
-        except ModelError as exc:
+        except InputError as exc:
             problems.extend(Problem(prefix + p.path, p.message, source) for p in exc.problems)
             continue
         values = spec.sign * scale * (spec.factor * ch.values + spec.offset)
@@ -401,5 +401,5 @@ def map_channels(raw: Sequence, cmap: ChannelMap, model=None, source: str | None
                                 "time_shift_s": spec.time_shift, "to_si_scale": scale})
         out.append((mapped, kind, spec))
     if problems:
-        raise ModelError(problems, source=source)
+        raise InputError(problems, source=source)
     return out

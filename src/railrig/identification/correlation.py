@@ -42,7 +42,7 @@ import numpy as np
 import scipy.optimize
 import xarray as xr
 
-from ..errors import AnalysisError, ModelError, Problem, check_labels
+from ..errors import AnalysisError, InputError, Problem, check_labels
 from .oma import mac
 
 __all__ = ["model_modes", "rename_channels", "correlate", "plot_mac", "ModalUpdate",
@@ -96,7 +96,7 @@ def rename_channels(modes: xr.Dataset, channel_map) -> xr.Dataset:
                         + (" ..." if len(have) > 12 else ""), cmap.source)
                 for c in cmap.channels if c.file not in have]
     if problems:
-        raise ModelError(problems, source=cmap.source)
+        raise InputError(problems, source=cmap.source)
     idx = [have.index(c.file) for c in cmap.channels]
     shape = modes["shape"].values[:, idx] * np.array([c.sign for c in cmap.channels])
     out = modes.drop_vars("shape").drop_dims("channel")
@@ -350,7 +350,7 @@ def measured_frf(path: str | os.PathLike, channel_map=None, *, model=None) -> xr
             scales[(axis, str(ch))] = scale * spec.factor * spec.sign
             names[(axis, str(ch))] = name
     if problems:
-        raise ModelError(problems, source=str(path))
+        raise InputError(problems, source=str(path))
     so = np.array([scales[("output", str(c))] for c in frf["output"].values])
     si = np.array([scales[("input", str(c))] for c in frf["input"].values])
     out = frf.copy()

@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from ..errors import ModelError, Problem
+from ..errors import InputError, Problem
 from ..io import atomic_path
 
 __all__ = [
@@ -134,14 +134,14 @@ def detect_format(path: str | os.PathLike, format: str | None = None) -> str:
 
     Raises
     ------
-    ModelError
+    InputError
         If the format cannot be told (naming the file and the formats known).
     """
     known = FORMATS + ("netcdf", "csv")
     path = Path(path)
     if format is not None:
         if format not in known:
-            raise ModelError(f"unknown format {format!r}; expected one of {', '.join(known)}",
+            raise InputError(f"unknown format {format!r}; expected one of {', '.join(known)}",
                              source=str(path))
         return format
     with open(path, "rb") as fh:
@@ -164,24 +164,24 @@ def detect_format(path: str | os.PathLike, format: str | None = None) -> str:
         return "netcdf"
     if suffix in (".csv", ".txt"):
         return "csv"
-    raise ModelError(
+    raise InputError(
         f"cannot tell the file format from the content or the suffix '{path.suffix}'; "
         f"expected one of {', '.join(known)} (or pass the format)", source=str(path))
 
 
 def _uniform_rate(time: np.ndarray, source: str, where: str) -> tuple[float, float]:
-    """(rate Hz, start s) of a uniformly sampled time vector, or a ModelError."""
+    """(rate Hz, start s) of a uniformly sampled time vector, or a InputError."""
     time = np.asarray(time, dtype=float)
     if time.size < 2:
-        raise ModelError([Problem(where, f"needs at least 2 samples, got {time.size}", source)])
+        raise InputError([Problem(where, f"needs at least 2 samples, got {time.size}", source)])
     step = np.diff(time)
     mean = (time[-1] - time[0]) / (time.size - 1)
     if not mean > 0:
-        raise ModelError([Problem(where, "time stamps are not increasing", source)])
+        raise InputError([Problem(where, "time stamps are not increasing", source)])
     worst = float(np.max(np.abs(step - mean)))
     allowed = _UNIFORM_TOLERANCE * mean + 8 * np.finfo(float).eps * float(np.max(np.abs(time)))
     if worst > allowed:
-        raise ModelError([Problem(
+        raise InputError([Problem(
             where, f"time stamps are not uniformly sampled (a step deviates by "
             f"{worst / mean:.3g} of the mean step {mean:.6g} s); resample it first", source)])
     return 1.0 / mean, float(time[0])
@@ -203,7 +203,7 @@ def read_channels(path: str | os.PathLike, format: str | None = None) -> list[Ra
 
     Raises
     ------
-    ModelError
+    InputError
         If the file cannot be read as that format or holds no time history; the message
         names the file and the dataset/channel.
     FileNotFoundError
@@ -215,11 +215,11 @@ def read_channels(path: str | os.PathLike, format: str | None = None) -> list[Ra
     kind = detect_format(path, format)
     readers = {"uff": _read_uff, "mdf": _read_mdf, "tdms": _read_tdms, "mat": _read_mat}
     if kind not in readers:
-        raise ModelError(f"{kind} files are read by railrig.read_recording, not as raw "
+        raise InputError(f"{kind} files are read by railrig.read_recording, not as raw "
                          "channels", source=str(path))
     channels = readers[kind](path)
     if not channels:
-        raise ModelError(f"no time-history channel found in this {kind} file",
+        raise InputError(f"no time-history channel found in this {kind} file",
                          source=str(path))
     return channels
 
@@ -231,13 +231,13 @@ def _uff_sets(path: Path) -> list[dict]:
         uff = pyuff.UFF(str(path))
         types = list(uff.get_set_types())
     except Exception as exc:  # pyuff raises bare Exceptions for malformed files
-        raise ModelError(f"cannot be read as UFF/UNV: {exc}", source=str(path)) from exc
+        raise InputError(f"cannot be read as UFF/UNV: {exc}", source=str(path)) from exc
     sets = []
     for k, kind in enumerate(types):
         try:
             sets.append(uff.read_sets(k))
         except Exception as exc:  # pyuff raises bare Exceptions for malformed datasets
-            raise ModelError([Problem(f"dataset {k + 1} (type {int(kind)})",
+            raise InputError([Problem(f"dataset {k + 1} (type {int(kind)})",
                                       f"cannot be read as UFF: {exc}", str(path))],
                              source=str(path)) from exc
     return sets
@@ -257,12 +257,12 @@ def _read_uff(path: Path) -> list[RawChannel]:
         where = f"dataset {number}"
         data = np.asarray(ds["data"])
         if np.iscomplexobj(data):
-            raise ModelError([Problem(where, "a time response (function type 1) must be "
+            raise InputError([Problem(where, "a time response (function type 1) must be "
                                       "real, the file has complex values", source)])
         if int(ds.get("abscissa_spacing", 1)) == 1:
             inc = float(ds["abscissa_inc"])
             if not inc > 0:
-                raise ModelError([Problem(where, f"abscissa increment must be > 0 s, got "
+                raise InputError([Problem(where, f"abscissa increment must be > 0 s, got "
                                           f"{inc!r}", source)])
             rate, start = 1.0 / inc, float(ds.get("abscissa_min", 0.0))
         else:
@@ -286,12 +286,12 @@ def _read_mdf(path: Path) -> list[RawChannel]:
 
     source = str(path)
     if path.stat().st_size < 64:
-        raise ModelError(f"cannot be read as ASAM MDF: {path.stat().st_size} bytes, shorter "
+        raise InputError(f"cannot be read as ASAM MDF: {path.stat().st_size} bytes, shorter "
                          "than the 64-byte identification block", source=source)
     try:
         mdf = MDF(str(path))
     except Exception as exc:  # asammdf raises several unrelated types for a bad file
-        raise ModelError(f"cannot be read as ASAM MDF: {exc}", source=source) from exc
+        raise InputError(f"cannot be read as ASAM MDF: {exc}", source=source) from exc
     out: list[RawChannel] = []
     try:
         names: dict[str, int] = {}
@@ -326,7 +326,7 @@ def _read_tdms(path: Path) -> list[RawChannel]:
     try:
         tdms = TdmsFile.read(str(path))
     except Exception as exc:  # npTDMS raises ValueError, KeyError, struct.error, ...
-        raise ModelError(f"cannot be read as TDMS: {exc}", source=source) from exc
+        raise InputError(f"cannot be read as TDMS: {exc}", source=source) from exc
     counts: dict[str, int] = {}
     for group in tdms.groups():
         for ch in group.channels():
@@ -340,11 +340,11 @@ def _read_tdms(path: Path) -> list[RawChannel]:
                 continue
             props = ch.properties
             if "wf_increment" not in props:
-                raise ModelError([Problem(where, "has no wf_increment property (the sample "
+                raise InputError([Problem(where, "has no wf_increment property (the sample "
                                           "interval, s); expected a waveform channel", source)])
             inc = float(props["wf_increment"])
             if not inc > 0:
-                raise ModelError([Problem(where, f"wf_increment must be > 0 s, got {inc!r}",
+                raise InputError([Problem(where, f"wf_increment must be > 0 s, got {inc!r}",
                                           source)])
             unit = str(props.get("unit_string", props.get("NI_UnitDescription", "")) or "")
             full = f"{group.name}/{ch.name}"
@@ -365,13 +365,13 @@ def _mat_variables(path: Path) -> dict[str, Any]:
         try:
             return dict(mat73.loadmat(str(path)))
         except Exception as exc:  # mat73/h5py raise OSError, TypeError, KeyError, ...
-            raise ModelError(f"cannot be read as MATLAB v7.3: {exc}", source=source) from exc
+            raise InputError(f"cannot be read as MATLAB v7.3: {exc}", source=source) from exc
     import scipy.io
 
     try:
         raw = scipy.io.loadmat(str(path), squeeze_me=True, simplify_cells=True)
     except (ValueError, TypeError, OSError, RuntimeError) as exc:  # scipy refuses v7.3 so
-        raise ModelError(f"cannot be read as MATLAB v5: {exc}", source=source) from exc
+        raise InputError(f"cannot be read as MATLAB v5: {exc}", source=source) from exc
     return {k: v for k, v in raw.items() if not k.startswith("__")}
 
 
@@ -386,7 +386,7 @@ def _read_mat(path: Path) -> list[RawChannel]:
     else:
         rate_name = next((n for n in ("sampling_rate_hz", "fs") if n in variables), None)
         if rate_name is None:
-            raise ModelError(
+            raise InputError(
                 "no time vector: expected a variable 'time' (or 't', s) or a scalar "
                 "'sampling_rate_hz' (or 'fs', Hz)", source=source)
         rate, start, n = float(np.asarray(variables[rate_name]).ravel()[0]), 0.0, None
@@ -405,7 +405,7 @@ def _read_mat(path: Path) -> list[RawChannel]:
         if n is not None and arr.size != n:
             continue
         if np.iscomplexobj(arr):
-            raise ModelError([Problem(name, "a channel must be real, the file has complex "
+            raise InputError([Problem(name, "a channel must be real, the file has complex "
                                       "values", source)])
         out.append(RawChannel(name, arr.astype(float), rate, start, str(units.get(name, "")),
                               f"variable '{name}'"))
@@ -427,7 +427,7 @@ def read_modes(path: str | os.PathLike) -> xr.Dataset:
 
     Raises
     ------
-    ModelError
+    InputError
         If the file holds no UFF 55 dataset, or the modes give different node sets.
     """
     path = Path(path)
@@ -446,7 +446,7 @@ def read_modes(path: str | os.PathLike) -> xr.Dataset:
         if dofs is None:
             dofs = these
         elif these != dofs:
-            raise ModelError([Problem(f"dataset {number}", "mode shape has other nodes or "
+            raise InputError([Problem(f"dataset {number}", "mode shape has other nodes or "
                                       "directions than the first mode of the file", source)])
         if "eig" in ds:
             lam = complex(ds["eig"])
@@ -458,7 +458,7 @@ def read_modes(path: str | os.PathLike) -> xr.Dataset:
             damps.append(visc if visc > 0 else float("nan"))
         shapes.append(vector.astype(complex))
     if not shapes:
-        raise ModelError("no UFF 55 (data at nodes) dataset in the file", source=source)
+        raise InputError("no UFF 55 (data at nodes) dataset in the file", source=source)
     n = len(shapes)
     return xr.Dataset(
         {"frequency": ("mode", np.asarray(freqs), {"units": "Hz"}),
@@ -498,13 +498,13 @@ def read_frf(path: str | os.PathLike) -> xr.Dataset:
         if freq is None:
             freq = f
         elif f.shape != freq.shape or not np.allclose(f, freq, rtol=1e-9, atol=0):
-            raise ModelError([Problem(f"dataset {number}", "frequency axis differs from the "
+            raise InputError([Problem(f"dataset {number}", "frequency axis differs from the "
                                       "first FRF of the file", source)])
         entries[key][(out_name, in_name)] = np.asarray(ds["data"])
         if key == "H":
             units[out_name + "/" + in_name] = _label(ds.get("ordinate_axis_units_lab"))
     if not entries["H"]:
-        raise ModelError("no UFF 58 frequency response function (function type 4) in the file",
+        raise InputError("no UFF 58 frequency response function (function type 4) in the file",
                          source=source)
     outputs = list(dict.fromkeys(k[0] for k in entries["H"]))
     inputs = list(dict.fromkeys(k[1] for k in entries["H"]))
@@ -622,7 +622,7 @@ def frf_sets(estimate: xr.Dataset, points: Mapping[str, tuple[int, int]] | None 
     import pyuff
 
     if "H" not in estimate:
-        raise ModelError("the estimate has no variable 'H' (frequency response)")
+        raise InputError("the estimate has no variable 'H' (frequency response)")
     freq = np.asarray(estimate["frequency"].values, dtype=float)
     sets: list[dict] = []
     for key, func in (("H", 4), ("ordinary_coherence", 6)):
@@ -717,7 +717,7 @@ def mode_sets(modes: xr.Dataset) -> list[dict]:
     for d in dofs:
         node, _, direction = d.partition(":")
         if direction.lstrip("+-") not in ("X", "Y", "Z") or not node.isdigit():
-            raise ModelError([Problem(f"channel '{d}'", "UFF 55 needs channels named "
+            raise InputError([Problem(f"channel '{d}'", "UFF 55 needs channels named "
                                       "'<node>:+X|+Y|+Z' (or -X, -Y, -Z); give the sensor "
                                       "points a node number and direction")])
         code = DIRECTION_CODES[direction if direction[0] in "+-" else "+" + direction]
@@ -789,7 +789,7 @@ def write_recording_as(recording: xr.Dataset, path: str | os.PathLike,
                               for n, v in recording.data_vars.items()}
         write_mat(path, variables)
     else:
-        raise ModelError(f"cannot write a recording as {kind or Path(path).suffix!r}; "
+        raise InputError(f"cannot write a recording as {kind or Path(path).suffix!r}; "
                          "expected .uff, .unv, .mf4 or .mat", source=str(path))
 
 

@@ -31,7 +31,7 @@ import numpy as np
 import scipy.signal
 import xarray as xr
 
-from ..errors import ModelError, Problem
+from ..errors import InputError, Problem
 
 __all__ = ["FILL_POLICIES", "align", "detrend", "band_limit", "resample", "clipped_samples",
            "fill_gaps", "resample_values", "delay_values"]
@@ -50,7 +50,7 @@ def record_step(rec: xr.Dataset, step: str) -> xr.Dataset:
 def _ratio(rate_from: float, rate_to: float, where: str) -> tuple[int, int]:
     frac = Fraction(rate_to / rate_from).limit_denominator(1000)
     if abs(float(frac) * rate_from - rate_to) > 1e-9 * rate_to:
-        raise ModelError([Problem(where, f"cannot resample {rate_from:g} Hz to {rate_to:g} Hz "
+        raise InputError([Problem(where, f"cannot resample {rate_from:g} Hz to {rate_to:g} Hz "
                                   "with a ratio of integers up to 1000")])
     return frac.numerator, frac.denominator
 
@@ -103,7 +103,7 @@ def align(channels: Sequence, kinds: Sequence[str | None] | None = None, *,
 
     Raises
     ------
-    ModelError
+    InputError
         If the channels do not overlap in time, or a rate ratio is not rational.
     """
     from .recordings import recording_from_arrays
@@ -124,7 +124,7 @@ def align(channels: Sequence, kinds: Sequence[str | None] | None = None, *,
     end = min(ends)
     n = int(np.floor((end - start) * rate + 1e-9))
     if n < 2:
-        raise ModelError("the channels do not overlap in time (latest start "
+        raise InputError("the channels do not overlap in time (latest start "
                          f"{start:g} s, earliest end {end:g} s)", source=source)
     data = {}
     for ch, values in zip(channels, series, strict=True):
@@ -173,7 +173,7 @@ def band_limit(rec: xr.Dataset, low_hz: float | None = None, high_hz: float | No
         return rec
     for f in (low_hz, high_hz):
         if f is not None and not 0 < f < fs / 2:
-            raise ModelError(f"band limit {f:g} Hz must lie between 0 and the Nyquist "
+            raise InputError(f"band limit {f:g} Hz must lie between 0 and the Nyquist "
                              f"frequency {fs / 2:g} Hz")
     if low_hz is not None and high_hz is not None:
         sos = scipy.signal.butter(order, [low_hz, high_hz], "bandpass", fs=fs, output="sos")
@@ -227,22 +227,22 @@ def clipped_samples(values: np.ndarray, min_run: int = 3) -> int:
 
 def fill_gaps(values: np.ndarray, policy: str | None, where: str,
               source: str | None = None) -> tuple[np.ndarray, int]:
-    """(values, number filled): NaN samples filled by ``policy``, or a ModelError if None."""
+    """(values, number filled): NaN samples filled by ``policy``, or a InputError if None."""
     x = np.asarray(values, dtype=float).copy()
     bad = ~np.isfinite(x)
     if not bad.any():
         return x, 0
     first = int(np.flatnonzero(bad)[0])
     if policy is None:
-        raise ModelError([Problem(where, f"{int(bad.sum())} sample(s) are NaN or infinite "
+        raise InputError([Problem(where, f"{int(bad.sum())} sample(s) are NaN or infinite "
                                   f"(drop-outs), the first at sample {first}; choose a fill "
                                   f"policy ({', '.join(FILL_POLICIES)}) or cut the record",
                                   source)])
     if policy not in FILL_POLICIES:
-        raise ModelError(f"fill policy must be one of {', '.join(FILL_POLICIES)}, got "
+        raise InputError(f"fill policy must be one of {', '.join(FILL_POLICIES)}, got "
                          f"{policy!r}", source=source)
     if bad.all():
-        raise ModelError([Problem(where, "every sample is NaN", source)])
+        raise InputError([Problem(where, "every sample is NaN", source)])
     if policy == "zero":
         x[bad] = 0.0
     else:

@@ -42,7 +42,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 import xarray as xr
 
-from ..errors import LabelError, ModelError, Problem, check_labels
+from ..errors import InputError, LabelError, Problem, check_labels
 from ..io import atomic_path
 
 __all__ = [
@@ -239,7 +239,7 @@ def recording_from_arrays(
 
     Raises
     ------
-    ModelError
+    InputError
         If the time vector or a channel is malformed (all problems at once).
     LabelError
         If ``units`` or ``kinds`` name a channel that is not in ``channels``.
@@ -251,7 +251,7 @@ def recording_from_arrays(
     check_labels("channel", kinds, names)
     time = np.asarray(time)
     if time.ndim != 1:
-        raise ModelError([Problem("time", f"must be one-dimensional, got shape {time.shape}")])
+        raise InputError([Problem("time", f"must be one-dimensional, got shape {time.shape}")])
     n = time.shape[0]
     problems: list[Problem] = []
     variables: dict[str, tuple] = {}
@@ -267,7 +267,7 @@ def recording_from_arrays(
             attributes["kind"] = kinds[name]
         variables[str(name)] = ("time", values, attributes)
     if problems:
-        raise ModelError(problems)
+        raise InputError(problems)
     ds = xr.Dataset(
         variables,
         coords={"time": ("time", time, {"units": "s"})},
@@ -276,7 +276,7 @@ def recording_from_arrays(
     ds.attrs.pop("sampling_rate_hz", None)
     problems = recording_problems(ds, None, sampling_tolerance)
     if problems:
-        raise ModelError(problems)
+        raise InputError(problems)
     return _normalised(ds)
 
 
@@ -290,7 +290,7 @@ def _file_format(path: Path, format: str | None) -> str:
         return "netcdf"
     if suffix in _CSV_SUFFIXES:
         return "csv"
-    raise ModelError(
+    raise InputError(
         f"unknown file type '{path.suffix}'; expected netCDF "
         f"({', '.join(_NETCDF_SUFFIXES)}) or CSV ({', '.join(_CSV_SUFFIXES)}), "
         "or pass format='netcdf' or 'csv'",
@@ -311,7 +311,7 @@ def _read_csv(path: Path, tolerance: float) -> xr.Dataset:
         None,
     )
     if header_at is None:
-        raise ModelError("the file has no header line (and no data)", source=source)
+        raise InputError("the file has no header line (and no data)", source=source)
     header_line = lines[header_at]
     delimiter = max(",;\t", key=header_line.count)
     if header_line.count(delimiter) == 0:
@@ -357,17 +357,17 @@ def _read_csv(path: Path, tolerance: float) -> xr.Dataset:
             problems.append(Problem(name, "column name appears twice", source, header_at + 1))
         seen.add(name)
     if problems:
-        raise ModelError(problems, source=source)
+        raise InputError(problems, source=source)
 
     body = "\n".join(lines[header_at + 1 :])
     if not any(line.split("#", 1)[0].strip() for line in lines[header_at + 1 :]):
-        raise ModelError("the file has a header but no data rows", source=source)
+        raise InputError("the file has a header but no data rows", source=source)
     try:
         data = np.loadtxt(
             io.StringIO(body), delimiter=delimiter, comments="#", ndmin=2, dtype=float
         )
     except ValueError:
-        raise ModelError(
+        raise InputError(
             [_csv_diagnosis(lines, header_at, delimiter, names, source)], source=source
         ) from None
     t = lowered.index("time")
@@ -381,7 +381,7 @@ def _read_csv(path: Path, tolerance: float) -> xr.Dataset:
     )
     problems = recording_problems(ds, source, tolerance)
     if problems:
-        raise ModelError(problems, source=source)
+        raise InputError(problems, source=source)
     return ds
 
 
@@ -430,12 +430,12 @@ def _read_netcdf(path: Path, tolerance: float) -> xr.Dataset:
     except (OSError, ValueError, KeyError, TypeError) as exc:
         if isinstance(exc, FileNotFoundError):
             raise
-        raise ModelError(
+        raise InputError(
             f"cannot be read as netCDF4/HDF5 (engine h5netcdf): {exc}", source=source
         ) from exc
     problems = recording_problems(ds, source, tolerance)
     if problems:
-        raise ModelError(problems, source=source)
+        raise InputError(problems, source=source)
     return ds
 
 
@@ -504,7 +504,7 @@ def read_recording(
         polyphase filter of :func:`railrig.identification.preprocess.align`.  Default: the highest
         rate.
     fill : {"linear", "zero"}, optional
-        What to do with NaN samples (drop-outs); default: a ModelError naming the channel.
+        What to do with NaN samples (drop-outs); default: a InputError naming the channel.
     detrend : {"constant", "linear"}, optional
         Remove each channel's mean or line after reading.
     band : (float or None, float or None), optional
@@ -523,7 +523,7 @@ def read_recording(
 
     Raises
     ------
-    ModelError
+    InputError
         If the file cannot be read, a channel is missing or malformed, a unit does not match
         the model, ...; each problem names the file and the channel or dataset.
     FileNotFoundError
@@ -570,7 +570,7 @@ def read_recording(
             missing = [n for n in names if n not in by_name]
             if missing:
                 shown = ", ".join(f"'{c.name}'" for c in raw)
-                raise ModelError([Problem(n, f"no such channel in the file; it has {shown}",
+                raise InputError([Problem(n, f"no such channel in the file; it has {shown}",
                                           source) for n in missing], source=source)
             raw = [by_name[n] for n in names]
             kinds = [None] * len(raw)
@@ -586,7 +586,7 @@ def read_recording(
         names_seen = [c.name for c in fixed]
         dup = sorted({n for n in names_seen if names_seen.count(n) > 1})
         if dup:
-            raise ModelError(f"channel name(s) {', '.join(dup)} occur twice; select channels "
+            raise InputError(f"channel name(s) {', '.join(dup)} occur twice; select channels "
                              "or use a channel map", source=source)
         previous = ds.attrs if native is not None else {}
         ds = preprocess.align(fixed, kinds, rate_hz=rate_hz, source=source)
@@ -623,7 +623,7 @@ def _select(ds: xr.Dataset, names: list[str] | None, source: str) -> xr.Dataset:
     try:
         check_labels("channel", names, [str(v) for v in ds.data_vars])
     except LabelError as exc:
-        raise ModelError(str(exc), source=source) from exc
+        raise InputError(str(exc), source=source) from exc
     return ds[names]
 
 
@@ -659,14 +659,14 @@ def write_recording(
 
     Raises
     ------
-    ModelError
+    InputError
         If ``ds`` is not a valid recording, or a channel name cannot be a CSV header.
     """
     path = Path(path)
     kind = _file_format(path, format)
     problems = recording_problems(ds, f"recording for {path}")
     if problems:
-        raise ModelError(problems, source=str(path))
+        raise InputError(problems, source=str(path))
     ds = _normalised(ds)
     if kind == "netcdf":
         _require_h5py()
@@ -676,7 +676,7 @@ def write_recording(
     names = [str(n) for n in ds.data_vars]
     bad = [n for n in names if re.search(r"[\[\]\n\r#]", n) or n != n.strip() or not n]
     if bad:
-        raise ModelError(
+        raise InputError(
             [Problem(n, "a CSV channel name cannot contain [ ] # or newlines, or be padded")
              for n in bad],
             source=str(path),

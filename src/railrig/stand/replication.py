@@ -62,7 +62,7 @@ import scipy.signal
 import xarray as xr
 
 from ..equations.statespace import StateSpace, state_space
-from ..errors import LabelError, ModelError, check_labels
+from ..errors import InputError, LabelError, ModelError, check_labels
 from ..model import Model
 
 __all__ = [
@@ -115,7 +115,7 @@ class ActuatorLimits:
         for name in ("stroke", "rated_flow", "supply_pressure", "area"):
             value = getattr(self, name)
             if not (value > 0 and math.isfinite(value)):
-                raise ModelError(f"actuator limit {name} must be > 0 (got {value})")
+                raise InputError(f"actuator limit {name} must be > 0 (got {value})")
 
 
 # ----------------------------------------------------------------------------- targets
@@ -158,7 +158,7 @@ def target_from_recording(recording: xr.Dataset, channels: Sequence[str] | None 
                          "(after the channel map); available: " + ", ".join(map(repr, inverse)))
     time = np.asarray(recording["time"].values, dtype=float)
     if time.size < 4:
-        raise ModelError("the target recording needs at least 4 samples")
+        raise InputError("the target recording needs at least 4 samples")
     fs = float(recording.attrs.get("sampling_rate_hz", 1.0 / np.mean(np.diff(time))))
     out = {}
     for c in wanted:
@@ -275,9 +275,9 @@ def inverse_frf(H: xr.DataArray, *, method: str = "tikhonov", regularisation: fl
         ``rank`` (singular values kept or above ε σ_max) and ``condition`` over frequency.
     """
     if method not in ("tikhonov", "tsvd"):
-        raise ModelError(f"inversion method '{method}': expected 'tikhonov' or 'tsvd'")
+        raise InputError(f"inversion method '{method}': expected 'tikhonov' or 'tsvd'")
     if not regularisation >= 0:
-        raise ModelError(f"regularisation must be >= 0 (got {regularisation})")
+        raise InputError(f"regularisation must be >= 0 (got {regularisation})")
     Hv = np.nan_to_num(np.asarray(H.transpose("output", "input", "frequency").values))
     f = np.asarray(H["frequency"].values, dtype=float)
     p, m, nf = Hv.shape
@@ -340,7 +340,7 @@ def apply_inverse(inverse: xr.DataArray, signal: np.ndarray) -> np.ndarray:
         X = np.fft.rfft(x, axis=0)
         return np.fft.irfft(np.einsum("ipf,fp->fi", Hi, X), n=N, axis=0)
     if N < 4:
-        raise ModelError(f"the inverse FRF has {nf} frequencies; at least 3 are needed")
+        raise InputError(f"the inverse FRF has {nf} frequencies; at least 3 are needed")
     taps = np.fft.fftshift(np.fft.irfft(Hi, n=N, axis=2), axes=2)  # tap −N/2 first
     # Hann taper over the taps: smooths the inverse between the FRF's bins (an untapered
     # N-tap response interpolates H⁺ like a Dirichlet kernel, wildly near resonances and
@@ -388,7 +388,7 @@ def octave_bands(band: tuple[float, float]) -> list[tuple[float, float]]:
     """Octave bands from ``band[0]`` (doubling) to ``band[1]``; the last one is cut there."""
     lo, hi = band
     if not 0 < lo < hi:
-        raise ModelError(f"band must satisfy 0 < f_min < f_max (got {lo}, {hi})")
+        raise InputError(f"band must satisfy 0 < f_min < f_max (got {lo}, {hi})")
     edges = [lo]
     while edges[-1] * 2 < hi * (1 - 1e-9):
         edges.append(edges[-1] * 2)
@@ -435,7 +435,7 @@ class SimulatedRig:
                  noise: float | Mapping[str, float] = 0.0,
                  rng: np.random.Generator | None = None) -> None:
         if mode not in ("transient", "periodic"):
-            raise ModelError(f"rig mode '{mode}': expected 'transient' or 'periodic'")
+            raise InputError(f"rig mode '{mode}': expected 'transient' or 'periodic'")
         self.model = model
         self.system = model if isinstance(model, StateSpace) else state_space(model)
         self.drives = tuple(drives)
@@ -687,7 +687,7 @@ def replicate(model: Model | StateSpace, target: xr.Dataset, *,
         ``progress(iteration, {channel: error})`` after each rig run.
     """
     if target.sizes.get("time", 0) < 4:
-        raise ModelError("the target needs at least 4 samples over 'time'")
+        raise InputError("the target needs at least 4 samples over 'time'")
     fs = float(target.attrs.get("sampling_rate_hz")
                or 1.0 / float(np.mean(np.diff(target["time"].values))))
     channels = [str(c) for c in target.data_vars]
@@ -701,9 +701,9 @@ def replicate(model: Model | StateSpace, target: xr.Dataset, *,
     check_labels("drive", drives, system.inputs)
     check_labels("control channel (model output)", channels, system.outputs)
     if int(iterations) != iterations or iterations < 0:
-        raise ModelError(f"iterations must be an integer >= 0 (got {iterations})")
+        raise InputError(f"iterations must be an integer >= 0 (got {iterations})")
     if not 0 < gain <= 2:
-        raise ModelError(f"gain must be in (0, 2] (got {gain})")
+        raise InputError(f"gain must be in (0, 2] (got {gain})")
     Y = np.column_stack([target[c].values for c in channels]).astype(float)
     n = Y.shape[0]
     if isinstance(frf, str):
@@ -715,7 +715,7 @@ def replicate(model: Model | StateSpace, target: xr.Dataset, *,
         elif frf == "exact":
             H = exact_frf(model, drives, channels, fs=fs, n=nperseg)
         else:
-            raise ModelError(f"frf '{frf}': expected 'identify', 'exact' or an FRF array")
+            raise InputError(f"frf '{frf}': expected 'identify', 'exact' or an FRF array")
         frf_label = f"{H.attrs.get('method', frf)}, N = {nperseg}"
     else:
         H = frf.transpose("output", "input", "frequency").sel(output=channels, input=drives)
@@ -724,10 +724,10 @@ def replicate(model: Model | StateSpace, target: xr.Dataset, *,
     f_bins = np.fft.rfftfreq(N, 1.0 / fs)
     if H.sizes["frequency"] != f_bins.size or not np.allclose(H["frequency"].values, f_bins,
                                                                rtol=1e-9, atol=1e-12):
-        raise ModelError(f"the FRF's frequencies are not the FFT bins of {N} samples at "
+        raise InputError(f"the FRF's frequencies are not the FFT bins of {N} samples at "
                          f"{fs:g} Hz")
     if n < N:
-        raise ModelError(f"the target ({n} samples) is shorter than one frame ({N}); use a "
+        raise InputError(f"the target ({n} samples) is shorter than one frame ({N}); use a "
                          "shorter FRF (nperseg) or a longer target")
     if band is None:
         band = (2.0 * fs / N, 0.4 * fs)

@@ -48,7 +48,7 @@ import numpy as np
 import xarray as xr
 
 from ..equations.assembly import Matrices
-from ..errors import LabelError, ModelError
+from ..errors import InputError, LabelError, ModelError
 from ..model import Model
 from .twist import Supports, stand_supports, static_wheel_loads
 
@@ -199,9 +199,9 @@ def rotation_test(model: Model | Supports, angle: float, rate: float = 0.0, *,
         Limit of |X|; without one no verdict is given.
     """
     if not (math.isfinite(angle) and math.isfinite(rate)):
-        raise ModelError(f"angle and rate must be finite (got {angle}, {rate})")
+        raise InputError(f"angle and rate must be finite (got {angle}, {rate})")
     if limit is not None and not limit > 0:
-        raise ModelError(f"limit must be > 0 (got {limit})")
+        raise InputError(f"limit must be > 0 (got {limit})")
     sup = model if isinstance(model, Supports) else stand_supports(model)
     group, joining = _group(sup, bogie)
     m = sup.matrices
@@ -259,7 +259,7 @@ def rotation_loop(result: RotationResult, amplitude: float, frequency: float, *,
         magnitude/phase, ``dissipated_energy`` per cycle (J).
     """
     if not (frequency > 0 and amplitude > 0):
-        raise ModelError(f"frequency and amplitude must be > 0 (got {frequency} Hz, "
+        raise InputError(f"frequency and amplitude must be > 0 (got {frequency} Hz, "
                          f"{amplitude} rad)")
     omega = 2 * math.pi * frequency
     H = complex(result.stiffness, omega * result.damping)

@@ -87,7 +87,7 @@ import numpy as np
 import xarray as xr
 
 from ..equations.assembly import Matrices, assemble
-from ..errors import AnalysisError, LabelError, ModelError
+from ..errors import AnalysisError, InputError, LabelError, ModelError
 from ..model import Model
 
 __all__ = [
@@ -347,10 +347,10 @@ def _ends(sup: Supports, base: float | str) -> tuple[tuple[int, ...], tuple[int,
         try:
             base = float(base)
         except ValueError:
-            raise ModelError(f"base '{base}': expected a length in m, 'wheelbase' or "
+            raise InputError(f"base '{base}': expected a length in m, 'wheelbase' or "
                              "'centres'") from None
     if not base > 0:
-        raise ModelError(f"base must be > 0 m (got {base})")
+        raise InputError(f"base must be > 0 m (got {base})")
     seen = []
     for r in range(n // 2, 0, -1):  # bogie groups before single axles
         front = tuple(range(r))
@@ -374,11 +374,11 @@ def _side_of(sup: Supports, k: int) -> str:
 
 def _pattern(sup: Supports, front, rear, h: float, pattern: str, side: str, end: str):
     if pattern not in PATTERNS:
-        raise ModelError(f"twist pattern '{pattern}': expected one of {', '.join(PATTERNS)}")
+        raise InputError(f"twist pattern '{pattern}': expected one of {', '.join(PATTERNS)}")
     if side not in ("L", "R"):
-        raise ModelError(f"side '{side}': expected 'L' (left, y > 0) or 'R'")
+        raise InputError(f"side '{side}': expected 'L' (left, y > 0) or 'R'")
     if end not in ("front", "rear"):
-        raise ModelError(f"end '{end}': expected 'front' or 'rear'")
+        raise InputError(f"end '{end}': expected 'front' or 'rear'")
     u_s = np.zeros(len(sup.supports))
     near, far = (front, rear) if end == "front" else (rear, front)
     other = "R" if side == "L" else "L"
@@ -543,9 +543,9 @@ def twist_test(model: Model | Supports, twist: float, base: float | str = "wheel
     """
     sup = model if isinstance(model, Supports) else stand_supports(model)
     if not math.isfinite(twist):
-        raise ModelError(f"twist must be a finite number in per mille (got {twist})")
+        raise InputError(f"twist must be a finite number in per mille (got {twist})")
     if not limit > 0:
-        raise ModelError(f"limit must be > 0 (got {limit})")
+        raise InputError(f"limit must be > 0 (got {limit})")
     base_name = base if isinstance(base, str) and base in ("wheelbase", "centres") else "base"
     front, rear, length = _ends(sup, base)
     h = twist * 1e-3 * length
@@ -717,7 +717,7 @@ def twist_sensitivity(model: Model, twist: float, base: float | str = "wheelbase
         each group's first parameter.
     """
     if not 0 < step < 0.5:
-        raise ModelError(f"step must be a relative step in (0, 0.5) (got {step})")
+        raise InputError(f"step must be a relative step in (0, 0.5) (got {step})")
     nominal = twist_test(model, twist, base, **kw)
     groups = _expand_groups(model, parameters)
     wheels = list(nominal.data["wheel"].values)
