@@ -274,7 +274,7 @@ def test_hydraulic_stand_drive_estimator_removes_input_noise_bias():
 
 
 def test_plan_record_length_gives_the_target_error():
-    from railrig.identification.recordings import recording_from_arrays
+    from railrig.identification.recording_layout import recording_from_arrays
     from railrig.identification.uncertainty import frf_magnitude_error
     from railrig.identification.welch import effective_averages
     from railrig.stand.randomtest import plan_record_length

@@ -16,7 +16,7 @@ import pytest
 
 import railrig
 from railrig.errors import InputError, LabelError
-from railrig.identification.recordings import recording_from_arrays
+from railrig.identification.recording_layout import recording_from_arrays
 from railrig.model.modelfile import model_from_dict
 from railrig.stand.randomtest import discrete_frequency_response
 from railrig.stand.replication import (

@@ -25,6 +25,7 @@ import xarray as xr
 from railrig.errors import InputError, LabelError
 from railrig.identification import (
     coherence,
+    recording_layout,
     recordings,
     spectral,
     spectral_plots,
@@ -67,7 +68,7 @@ def record(channels, units=None, kinds=None):
     """Recording from (segments, nperseg) arrays, segments laid end to end."""
     flat = {k: np.asarray(v).ravel() for k, v in channels.items()}
     n = next(iter(flat.values())).size
-    return recordings.recording_from_arrays(np.arange(n) / FS, flat, units=units, kinds=kinds)
+    return recording_layout.recording_from_arrays(np.arange(n) / FS, flat, units=units, kinds=kinds)
 
 
 EXACT = {"window": "boxcar", "overlap": 0.0, "detrend": False}  # no leakage, independent
@@ -103,7 +104,8 @@ def test_spectral_matrix_equals_scipy_csd(nperseg, window, overlap, detrend):
         "b": u[1] + 0.5 * u[0],
         "c": sg.lfilter([1.0, 0.5], [1.0, -0.9], u[2] + u[1]) + 3.0,  # offset: detrend
     }
-    rec = recordings.recording_from_arrays(np.arange(n) / FS, channels, units={"a": "N", "b": "m"})
+    rec = recording_layout.recording_from_arrays(np.arange(n) / FS, channels,
+                                                 units={"a": "N", "b": "m"})
     G = welch.spectral_matrix(rec, nperseg=nperseg, window=window, overlap=overlap,
                            detrend=detrend)
     assert G.dims == ("row", "column", "frequency")
@@ -147,7 +149,7 @@ def test_effective_averages_matches_monte_carlo_variance():
     ratios = []
     for _ in range(records // 100):
         u = rng.standard_normal((100, n))
-        rec = recordings.recording_from_arrays(np.arange(n) / FS,
+        rec = recording_layout.recording_from_arrays(np.arange(n) / FS,
                                                {f"c{k}": u[k] for k in range(100)})
         G = welch.spectral_matrix(rec, nperseg=nperseg, window="hann", overlap=0.5)
         auto = np.real(np.einsum("iif->if", G.values))
@@ -246,7 +248,7 @@ def three_inputs():
     y = (sg.lfilter(*PLANT, x1) + sg.lfilter([0.2, 0.4], [1.0, -0.7], x2)
          + sg.lfilter([1.0, -0.5], [1.0], x3) + 0.5 * u[3])
     z = 0.3 * y + u[4]  # a second output
-    rec = recordings.recording_from_arrays(np.arange(n) / FS,
+    rec = recording_layout.recording_from_arrays(np.arange(n) / FS,
                                    {"x1": x1, "x2": x2, "x3": x3, "y": y, "z": z})
     return welch.spectral_matrix(rec, nperseg=256)
 
@@ -398,7 +400,7 @@ def test_zero_coherence_significance_level():
     rng = np.random.default_rng(8)
     n_d, pairs = 16, 40
     u = rng.standard_normal((2 * pairs, n_d * 256))
-    rec = recordings.recording_from_arrays(np.arange(u.shape[1]) / FS,
+    rec = recording_layout.recording_from_arrays(np.arange(u.shape[1]) / FS,
                                    {f"c{k}": u[k] for k in range(2 * pairs)})
     G = welch.spectral_matrix(rec, nperseg=256, **EXACT)
     level = uncertainty.coherence_significance(G.attrs["n_d"], alpha=0.05)
@@ -489,7 +491,7 @@ def test_estimate_contents_multiple_inputs(three_inputs):
     rng = np.random.default_rng(10)
     n = 20_000
     u = rng.standard_normal((3, n))
-    rec = recordings.recording_from_arrays(
+    rec = recording_layout.recording_from_arrays(
         np.arange(n) / FS,
         {"x1": u[0], "x2": u[1], "y": sg.lfilter(*PLANT, u[0]) + u[1] + 0.1 * u[2]},
         units={"x1": "N", "x2": "N", "y": "m/s2"},
@@ -543,7 +545,7 @@ def test_plot_estimate_writes_figures(tmp_path, noisy_siso):
 def small_recording():
     rng = np.random.default_rng(11)
     t = np.arange(500) / 250.0
-    return recordings.recording_from_arrays(
+    return recording_layout.recording_from_arrays(
         t,
         {"force": rng.standard_normal(500), "acc": rng.standard_normal(500),
          "cmd": rng.standard_normal(500)},
@@ -560,11 +562,12 @@ def test_recording_layout(small_recording):
     assert ds["force"].dims == ("time",) and ds["force"].attrs == {"units": "N",
                                                                    "kind": "input"}
     with pytest.raises(LabelError, match="'force'"):
-        recordings.recording_from_arrays(ds.time, {"force": ds.force}, units={"forse": "N"})
+        recording_layout.recording_from_arrays(ds.time, {"force": ds.force}, units={"forse": "N"})
     with pytest.raises(InputError, match="kind must be one of"):
-        recordings.recording_from_arrays(ds.time, {"force": ds.force}, kinds={"force": "sensor"})
+        recording_layout.recording_from_arrays(ds.time, {"force": ds.force},
+                                               kinds={"force": "sensor"})
     with pytest.raises(InputError, match="shape"):
-        recordings.recording_from_arrays(ds.time, {"force": ds.force[:-1]})
+        recording_layout.recording_from_arrays(ds.time, {"force": ds.force[:-1]})
     # A hand-made dataset is checked before use: a NaN in a channel is named, not propagated.
     broken = ds.copy(deep=True)
     broken["acc"][10] = np.nan

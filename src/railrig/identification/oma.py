@@ -64,7 +64,7 @@ import numpy as np
 import scipy.signal
 import xarray as xr
 
-from ..errors import AnalysisError, check_labels
+from ..errors import AnalysisError, InputError, check_labels
 
 __all__ = ["STABILITY", "SSIResult", "mac", "ssi_cov", "fdd", "plot_stabilisation", "plot_fdd"]
 
@@ -196,7 +196,7 @@ def ssi_cov(recording: xr.Dataset, channels: Sequence[str] | None = None, *,
         orders = list(range(2, min(l * block_rows, 60) + 1, 2))
     orders = sorted(int(o) for o in orders)
     if orders[-1] > l * block_rows:
-        raise ValueError(f"order {orders[-1]} exceeds l·i = {l * block_rows}; use more block "
+        raise InputError(f"order {orders[-1]} exceeds l·i = {l * block_rows}; use more block "
                          "rows")
     U, s, _ = np.linalg.svd(_hankel(y, block_rows))
     rows: list[tuple[int, complex, np.ndarray, bool]] = []
@@ -359,7 +359,7 @@ def fdd(recording: xr.Dataset, channels: Sequence[str] | None = None, *, nperseg
         for f0 in frequencies:
             win = np.flatnonzero((f >= 0.95 * f0) & (f <= 1.05 * f0))
             if not win.size:
-                raise ValueError(f"no frequency bin within 5 % of {f0:g} Hz")
+                raise InputError(f"no frequency bin within 5 % of {f0:g} Hz")
             peaks.append(int(win[np.argmax(s1[win])]))
     else:
         idx, props = scipy.signal.find_peaks(np.log(np.where(inside, s1, np.nan)),

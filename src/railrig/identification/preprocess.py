@@ -32,6 +32,7 @@ import scipy.signal
 import xarray as xr
 
 from ..errors import InputError, Problem
+from .recording_layout import recording_from_arrays
 
 __all__ = ["FILL_POLICIES", "align", "detrend", "band_limit", "resample", "clipped_samples",
            "fill_gaps", "resample_values", "delay_values"]
@@ -106,8 +107,6 @@ def align(channels: Sequence, kinds: Sequence[str | None] | None = None, *,
     InputError
         If the channels do not overlap in time, or a rate ratio is not rational.
     """
-    from .recordings import recording_from_arrays
-
     kinds = list(kinds) if kinds is not None else [None] * len(channels)
     rate = float(rate_hz) if rate_hz is not None else max(c.rate_hz for c in channels)
     steps: list[str] = []
@@ -154,7 +153,7 @@ def align(channels: Sequence, kinds: Sequence[str | None] | None = None, *,
 def detrend(rec: xr.Dataset, kind: str = "constant") -> xr.Dataset:
     """Remove each channel's mean (``"constant"``) or least-squares line (``"linear"``)."""
     if kind not in ("constant", "linear"):
-        raise ValueError(f"kind must be 'constant' or 'linear', got {kind!r}")
+        raise InputError(f"kind must be 'constant' or 'linear', got {kind!r}")
     out = rec.copy(deep=True)
     for name in out.data_vars:
         out[name].values = scipy.signal.detrend(out[name].values, type=kind)

@@ -14,7 +14,7 @@ layout of :mod:`railrig.identification.recordings`.  Its pieces live in their ow
 ``read_recording``, ``write_recording``, ``recording_from_arrays`` and ``spectral_matrix`` are
 also importable from here, for the callers in ``report/`` and ``diagnosis/`` and their tests; new
 code imports them from their own modules (:mod:`~railrig.identification.recordings`,
-:mod:`~railrig.identification.welch`).
+:mod:`~railrig.identification.recording_layout`, :mod:`~railrig.identification.welch`).
 
 Reference: J. S. Bendat and A. G. Piersol, *Random Data: Analysis and Measurement Procedures*,
 4th ed., Wiley, 2010, chapters 7 (multiple-input/output relationships), 8 and 9 (statistical
@@ -41,7 +41,8 @@ from .coherence import (
     partial_coherence,
     partial_coherence_order_free,
 )
-from .recordings import read_recording, recording_from_arrays, write_recording
+from .recording_layout import recording_from_arrays
+from .recordings import read_recording, write_recording
 from .uncertainty import (
     coherence_error,
     coherence_significance,

@@ -38,7 +38,7 @@ import scipy.signal
 import xarray as xr
 
 from ..errors import InputError, check_labels
-from .recordings import recording_problems
+from .recording_layout import recording_problems
 
 __all__ = [
     "NOISE_FLOOR",

@@ -114,7 +114,7 @@ def record(system: Model | StateSpace, desc: TestDescription, drive: np.ndarray,
         The recording (layout of :mod:`railrig.identification.recordings`),
         ``n_steps / oversampling`` samples at ``desc.sampling_rate_hz``, time starting at 0 s.
     """
-    from ..identification.recordings import recording_from_arrays
+    from ..identification.recording_layout import recording_from_arrays
 
     system = as_system(system)
     table, out_rows = _measured_signals(system, desc)
