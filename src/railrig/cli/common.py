@@ -192,6 +192,22 @@ def speed_list(text: str) -> tuple[float, ...]:
     return tuple(float(v) for v in np.unique(speeds))
 
 
+def frequency_list(text: str) -> tuple[float, ...]:
+    """The frequencies (Hz) of a ``--frequencies`` option: ``F1,F2,...`` or ``FMIN:FMAX:N``
+    (evenly spaced) or ``FMIN:FMAX:N:log`` (geometric)."""
+    try:
+        if ":" in text:
+            parts = text.split(":")
+            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
+            log = len(parts) > 3 and parts[3] == "log"
+            grid = np.geomspace(lo, hi, n) if log else np.linspace(lo, hi, n)
+            return tuple(float(v) for v in grid)
+        return tuple(float(v) for v in text.split(",") if v.strip())
+    except (ValueError, IndexError) as err:
+        raise InputError(f"--frequencies '{text}': expected F1,F2,... or FMIN:FMAX:N[:log]"
+                         ) from err
+
+
 def add_speed_argument(parser, *, many: bool = False, required: bool = False,
                        default: float | None = None, help: str | None = None) -> None:
     """``--speed``: one speed (``speed_value``) or, with ``many``, a list or grid

@@ -438,7 +438,7 @@ def cmd_export(args) -> int:
         return 0
     from ..analysis.frequency import frequency_response
     from ..identification.correlation import model_modes
-    from .identification_commands import frequency_list
+    from .common import frequency_list
 
     system = state_space(model, speed=args.speed)
     candidates = args.outputs or list(system.outputs)

@@ -19,6 +19,7 @@ from .common import (
     add_output_argument,
     add_result_file_argument,
     emit,
+    frequency_list,
     model_from_args,
 )
 from .data_commands import (
@@ -152,20 +153,6 @@ _ESTIMATOR_HELP = ("FRF estimator: H1 = G_yx/G_xx (noise on outputs), H2 = G_yy/
 
 
 # ----------------------------------------------------------------------------- helpers
-def frequency_list(text: str) -> tuple[float, ...]:
-    try:
-        if ":" in text:
-            parts = text.split(":")
-            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
-            log = len(parts) > 3 and parts[3] == "log"
-            grid = np.geomspace(lo, hi, n) if log else np.linspace(lo, hi, n)
-            return tuple(float(v) for v in grid)
-        return tuple(float(v) for v in text.split(",") if v.strip())
-    except (ValueError, IndexError) as err:
-        raise InputError(f"--frequencies '{text}': expected F1,F2,... or FMIN:FMAX:N[:log]"
-                         ) from err
-
-
 def _noise(items, outputs):
     from ..stand.testing import Noise
 
