@@ -467,6 +467,29 @@ def _partial_terms(spectra: xr.DataArray, inputs: list[str], outputs: list[str])
     return cross, np.broadcast_to(Gii[None], cross.shape), Gyy
 
 
+def _ordered_coherence(spectra: xr.DataArray, inputs: Sequence[str], outputs: Sequence[str], *,
+                       conditioned_output: bool) -> xr.DataArray:
+    """|G_iy.(i-1)!|^2 / (G_ii.(i-1)! G_yy.(i-1)!) (``conditioned_output``: the classical
+    partial coherence) or / (G_ii.(i-1)! G_yy) (the conditioned input against the total
+    output), the inputs conditioned in the order given."""
+    inputs, outputs = as_labels(inputs), as_labels(outputs)
+    cross, Gii, Gyy = _partial_terms(spectra, inputs, outputs)
+    if not conditioned_output:
+        iy = channel_indices(spectra, outputs, "output")
+        Gyy = np.where(above_noise(spectra)[iy], auto_spectra(spectra)[iy], np.nan)[:, None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gamma2 = cross / (Gii * Gyy)
+    if conditioned_output:
+        name, long_name = ("partial_coherence",
+                           "partial coherence, conditioned on the preceding inputs")
+    else:
+        name, long_name = ("conditioned_coherence",
+                           "coherence of the conditioned input with the total output")
+    out = _coherence_array(spectra, gamma2, outputs, inputs, name, long_name)
+    out.attrs["input_order"] = ",".join(inputs)
+    return out
+
+
 def partial_coherence(
     spectra: xr.DataArray, inputs: Sequence[str], outputs: Sequence[str]
 ) -> xr.DataArray:
@@ -491,14 +514,7 @@ def partial_coherence(
     xarray.DataArray
         Real, dims ``("output", "input", "frequency")``.
     """
-    inputs, outputs = as_labels(inputs), as_labels(outputs)
-    cross, Gii, Gyy = _partial_terms(spectra, inputs, outputs)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        gamma2 = cross / (Gii * Gyy)
-    out = _coherence_array(spectra, gamma2, outputs, inputs, "partial_coherence",
-                           "partial coherence, conditioned on the preceding inputs")
-    out.attrs["input_order"] = ",".join(inputs)
-    return out
+    return _ordered_coherence(spectra, inputs, outputs, conditioned_output=True)
 
 
 def conditioned_coherence(
@@ -525,18 +541,7 @@ def conditioned_coherence(
     xarray.DataArray
         Real, dims ``("output", "input", "frequency")``.
     """
-    inputs, outputs = as_labels(inputs), as_labels(outputs)
-    cross, Gii, _ = _partial_terms(spectra, inputs, outputs)
-    iy = channel_indices(spectra, outputs, "output")
-    Gyy = auto_spectra(spectra)[iy][:, None, :]
-    valid = above_noise(spectra)[iy][:, None, :]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        gamma2 = cross / (Gii * Gyy)
-    gamma2 = np.where(valid, gamma2, np.nan)
-    out = _coherence_array(spectra, gamma2, outputs, inputs, "conditioned_coherence",
-                           "coherence of the conditioned input with the total output")
-    out.attrs["input_order"] = ",".join(inputs)
-    return out
+    return _ordered_coherence(spectra, inputs, outputs, conditioned_output=False)
 
 
 def partial_coherence_order_free(

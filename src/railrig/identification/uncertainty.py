@@ -74,10 +74,8 @@ def frf_phase_error(coherence: ArrayLike, n_d: ArrayLike) -> ArrayLike:
 
     Parameters
     ----------
-    coherence : float or array_like
-        Coherence :math:`\\gamma^2`, dimensionless.
-    n_d : float or array_like
-        Number of (effective) averages.
+    coherence, n_d : float or array_like
+        As for :func:`frf_magnitude_error`.
 
     Returns
     -------
