@@ -117,7 +117,8 @@ def frf_h1(
     Parameters
     ----------
     spectra : xarray.DataArray
-        From :func:`spectral_matrix`, containing the inputs and outputs.
+        From :func:`~railrig.identification.welch.spectral_matrix`, containing the inputs
+        and outputs.
     inputs : sequence of str
         The q measured input channels.
     outputs : sequence of str
@@ -154,7 +155,7 @@ def frf_h2(
     Parameters
     ----------
     spectra : xarray.DataArray
-        From :func:`spectral_matrix`.
+        From :func:`~railrig.identification.welch.spectral_matrix`.
     inputs, outputs : sequence of str
         The q input and p output channels; q = 1 or p = q.
 
@@ -165,7 +166,7 @@ def frf_h2(
 
     Raises
     ------
-    ValueError
+    InputError
         If q > 1 and p != q (H2 is not defined).
     """
     inputs, outputs = as_labels(inputs), as_labels(outputs)
@@ -213,7 +214,7 @@ def frf_hv(
     Parameters
     ----------
     spectra : xarray.DataArray
-        From :func:`spectral_matrix`.
+        From :func:`~railrig.identification.welch.spectral_matrix`.
     inputs, outputs : sequence of str
         The q input and p output channels.
 
@@ -255,7 +256,8 @@ def frf_hr(
     Parameters
     ----------
     spectra : xarray.DataArray
-        From :func:`spectral_matrix`, containing inputs, outputs and drives.
+        From :func:`~railrig.identification.welch.spectral_matrix`, containing inputs,
+        outputs and drives.
     inputs, outputs : sequence of str
         The q input and p output channels.
     drives : sequence of str
@@ -268,7 +270,7 @@ def frf_hr(
 
     Raises
     ------
-    ValueError
+    InputError
         If the number of drives differs from the number of inputs.
     """
     inputs, outputs, drives = as_labels(inputs), as_labels(outputs), as_labels(drives)
@@ -309,7 +311,7 @@ def ordinary_coherence(
     Parameters
     ----------
     spectra : xarray.DataArray
-        From :func:`spectral_matrix`.
+        From :func:`~railrig.identification.welch.spectral_matrix`.
     inputs, outputs : sequence of str
         Input and output channels.
 
@@ -363,7 +365,7 @@ def multiple_coherence(
     Parameters
     ----------
     spectra : xarray.DataArray
-        From :func:`spectral_matrix`.
+        From :func:`~railrig.identification.welch.spectral_matrix`.
     inputs, outputs : sequence of str
         Input and output channels.
     method : {"direct", "inverse"}, optional
@@ -413,7 +415,7 @@ def conditioned_spectra(spectra: xr.DataArray, order: Sequence[str]) -> xr.DataA
     Parameters
     ----------
     spectra : xarray.DataArray
-        From :func:`spectral_matrix`.
+        From :func:`~railrig.identification.welch.spectral_matrix`.
     order : sequence of str
         The channels to remove, first to last (usually the inputs, in a chosen order).
 
@@ -503,7 +505,7 @@ def partial_coherence(
     Parameters
     ----------
     spectra : xarray.DataArray
-        From :func:`spectral_matrix`.
+        From :func:`~railrig.identification.welch.spectral_matrix`.
     inputs : sequence of str
         The inputs, in the conditioning order.
     outputs : sequence of str
@@ -530,7 +532,7 @@ def conditioned_coherence(
     Parameters
     ----------
     spectra : xarray.DataArray
-        From :func:`spectral_matrix`.
+        From :func:`~railrig.identification.welch.spectral_matrix`.
     inputs : sequence of str
         The inputs, in the conditioning order.
     outputs : sequence of str
@@ -556,7 +558,7 @@ def partial_coherence_order_free(
     Parameters
     ----------
     spectra : xarray.DataArray
-        From :func:`spectral_matrix`.
+        From :func:`~railrig.identification.welch.spectral_matrix`.
     inputs, outputs : sequence of str
         Input and output channels.
 
@@ -586,7 +588,7 @@ def coherent_output_spectrum(
     Parameters
     ----------
     spectra : xarray.DataArray
-        From :func:`spectral_matrix`.
+        From :func:`~railrig.identification.welch.spectral_matrix`.
     inputs, outputs : sequence of str
         Input and output channels.
 

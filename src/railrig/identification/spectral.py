@@ -164,7 +164,7 @@ def estimate(
     ------
     LabelError
         If a channel is unknown (listing the valid ones).
-    ValueError
+    InputError
         For inconsistent arguments (no inputs, estimator not available, ...).
     """
     valid = [str(v) for v in recording.data_vars]

@@ -64,7 +64,7 @@ def plot_estimate(
     ------
     LabelError
         If ``output`` or ``input`` is not in ``result``.
-    ValueError
+    InputError
         For an unsupported file type.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg

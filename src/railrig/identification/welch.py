@@ -173,7 +173,7 @@ def spectral_matrix(
     ------
     LabelError
         If a channel is not in the recording (listing the valid ones).
-    ValueError
+    InputError
         If ``nperseg``, ``overlap`` or the window do not fit the recording.
     """
     valid = [str(v) for v in recording.data_vars]
