@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError, ModelError
+from ..errors import InputError
 from ..io import atomic_write_bytes, atomic_write_text, check_output_path
 from ..io.jsonable import to_plain
 from ..library import defaults as library_defaults
@@ -69,10 +69,10 @@ REQUIRED_DEFAULT = "grammar_required"
 
 
 def check_required(args) -> None:
-    """Raise :class:`ModelError` if the command's required result file was not given."""
+    """Raise :class:`InputError` if the command's required result file was not given."""
     need = getattr(args, REQUIRED_DEFAULT, None)
     if need and not getattr(args, need[0], None):
-        raise ModelError(f"railrig {args.command} needs {need[1]} (where to write the result)")
+        raise InputError(f"railrig {args.command} needs {need[1]} (where to write the result)")
 
 
 class DeprecatedAlias(argparse.Action):
@@ -190,6 +190,22 @@ def speed_list(text: str) -> tuple[float, ...]:
         raise argparse.ArgumentTypeError(f"'{text}': every speed must be finite and > 0 m/s "
                                          "(the creep forces scale with 1/V)")
     return tuple(float(v) for v in np.unique(speeds))
+
+
+def frequency_list(text: str) -> tuple[float, ...]:
+    """The frequencies (Hz) of a ``--frequencies`` option: ``F1,F2,...`` or ``FMIN:FMAX:N``
+    (evenly spaced) or ``FMIN:FMAX:N:log`` (geometric)."""
+    try:
+        if ":" in text:
+            parts = text.split(":")
+            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
+            log = len(parts) > 3 and parts[3] == "log"
+            grid = np.geomspace(lo, hi, n) if log else np.linspace(lo, hi, n)
+            return tuple(float(v) for v in grid)
+        return tuple(float(v) for v in text.split(",") if v.strip())
+    except (ValueError, IndexError) as err:
+        raise InputError(f"--frequencies '{text}': expected F1,F2,... or FMIN:FMAX:N[:log]"
+                         ) from err
 
 
 def add_speed_argument(parser, *, many: bool = False, required: bool = False,

@@ -19,6 +19,7 @@ from .common import (
     add_output_argument,
     add_result_file_argument,
     emit,
+    frequency_list,
     model_from_args,
 )
 from .data_commands import (
@@ -152,20 +153,6 @@ _ESTIMATOR_HELP = ("FRF estimator: H1 = G_yx/G_xx (noise on outputs), H2 = G_yy/
 
 
 # ----------------------------------------------------------------------------- helpers
-def frequency_list(text: str) -> tuple[float, ...]:
-    try:
-        if ":" in text:
-            parts = text.split(":")
-            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
-            log = len(parts) > 3 and parts[3] == "log"
-            grid = np.geomspace(lo, hi, n) if log else np.linspace(lo, hi, n)
-            return tuple(float(v) for v in grid)
-        return tuple(float(v) for v in text.split(",") if v.strip())
-    except (ValueError, IndexError) as err:
-        raise InputError(f"--frequencies '{text}': expected F1,F2,... or FMIN:FMAX:N[:log]"
-                         ) from err
-
-
 def _noise(items, outputs):
     from ..stand.testing import Noise
 
@@ -278,7 +265,7 @@ def _load_model(spec: str, set_params):
 
 def _read(path: str, args=None) -> xr.Dataset:
     """A recording (checked), or an estimate / FRF dataset written by railrig."""
-    from ..identification.spectral import read_recording
+    from ..identification.recordings import read_recording
 
     if args is not None and uses_measured_file(args, path):
         return read_measured(path, args)
@@ -339,7 +326,7 @@ def _frf_csv(result) -> str:
 
 
 def cmd_test(args) -> int:
-    from ..identification.spectral import write_recording
+    from ..identification.recordings import write_recording
     from ..stand.runtest import run_test
 
     model = model_from_args(args)
@@ -397,7 +384,7 @@ def _compare_exact(args, rec, result):
 
 def cmd_estimate(args) -> int:
     from ..identification.modalid import frf_from_dataset, plot_stability_diagram, stability_diagram
-    from ..identification.spectral import plot_estimate
+    from ..identification.spectral_plots import plot_estimate
     from ..stand.randomtest import plot_autospectra, save_dataset
 
     if args.format == "netcdf":  # the estimate itself is the result: -o FILE.nc

@@ -1,17 +1,8 @@
-"""Recordings: the labelled time histories railrig's identification works on.
+"""Recording files: reading and writing the labelled time histories identification works on.
 
-A recording is an :class:`xarray.Dataset` with
-
-* the coordinate ``time`` (s): float, strictly increasing and uniformly sampled;
-* one data variable per channel, dims ``("time",)``, real and finite, with the attributes
-
-  - ``units`` (str): the channel's unit, e.g. ``"m/s^2"``; ``""`` when unknown;
-  - ``kind`` (str, optional): ``"input"`` (measured excitation), ``"output"`` (measured
-    response) or ``"drive"`` (the command/reference signal sent to an actuator);
-
-* the dataset attribute ``sampling_rate_hz`` (Hz), equal to the reciprocal of the time step.
-
-:func:`recording_from_arrays` builds one from arrays.  :func:`read_recording` is the one entry
+The recordings themselves (an :class:`xarray.Dataset` over ``time`` in s, one variable per
+channel with ``units`` and ``kind``, ``sampling_rate_hz``) are described, checked and built in
+:mod:`railrig.identification.recording_layout`.  :func:`read_recording` is the one entry
 point for files: netCDF (engine ``h5netcdf``; a file written by :func:`write_recording` or any
 file in the layout above) and CSV are read here; UFF/UNV, ASAM MDF, TDMS and MATLAB files are
 read through the libraries made for them (:mod:`railrig.identification.formats`), optionally through
@@ -35,262 +26,40 @@ import io
 import math
 import os
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import xarray as xr
 
-from ..errors import LabelError, ModelError, Problem, check_labels
+from ..errors import InputError, LabelError, Problem, check_labels
 from ..io import atomic_path
+from . import preprocess
+from .recording_layout import TIME_UNITS, normalised, recording_problems
 
 __all__ = [
-    "KINDS",
-    "recording_problems",
-    "recording_from_arrays",
     "read_recording",
     "write_recording",
 ]
 
-#: The allowed values of a channel's ``kind`` attribute.
-KINDS: tuple[str, ...] = ("input", "output", "drive")
-
-_EPS = float(np.finfo(float).eps)
-
 _NETCDF_SUFFIXES = (".nc", ".nc4", ".netcdf", ".h5", ".hdf5")
 _CSV_SUFFIXES = (".csv", ".txt")
-_TIME_UNITS = ("s", "second", "seconds")
-
-ArrayLike = Any  # numpy.typing.ArrayLike, kept light for the docs
 
 if TYPE_CHECKING:
     from .channelmap import ChannelMap as ChannelMapLike
 
-# --------------------------------------------------------------------------------------------
-# Recordings
-# --------------------------------------------------------------------------------------------
-
-
-def _problem(message: str, source: str | None, path: str = "") -> Problem:
-    return Problem(path, message, source)
-
-
-def _check_time(time: np.ndarray, source: str | None, tolerance: float) -> list[Problem]:
-    """Problems with a time vector (s): 1-D, finite, increasing, uniformly sampled."""
-    if time.ndim != 1:
-        return [_problem(f"time must be one-dimensional, got shape {time.shape}", source, "time")]
-    if time.size < 2:
-        return [_problem(f"time needs at least 2 samples, got {time.size}", source, "time")]
-    if not np.all(np.isfinite(time)):
-        bad = int(np.flatnonzero(~np.isfinite(time))[0])
-        return [_problem(f"time is not finite at sample {bad}", source, "time")]
-    step = np.diff(time)
-    if np.any(step <= 0):
-        bad = int(np.flatnonzero(step <= 0)[0])
-        return [
-            _problem(
-                f"time is not strictly increasing: t[{bad}] = {time[bad]!r} s, "
-                f"t[{bad + 1}] = {time[bad + 1]!r} s",
-                source,
-                "time",
-            )
-        ]
-    mean_step = (time[-1] - time[0]) / (time.size - 1)
-    deviation = np.abs(step - mean_step)
-    worst = int(np.argmax(deviation))
-    # Rounding of the time stamps themselves is allowed for: a few ulps of the largest time.
-    allowed = tolerance * mean_step + 8 * _EPS * float(np.max(np.abs(time[[0, -1]])))
-    if deviation[worst] > allowed:
-        return [
-            _problem(
-                f"time is not uniformly sampled: step {worst} is {step[worst]!r} s but the mean "
-                f"step is {mean_step!r} s (relative deviation "
-                f"{deviation[worst] / mean_step:.3g}, tolerance {tolerance:g})",
-                source,
-                "time",
-            )
-        ]
-    return []
-
-
-def recording_problems(
-    ds: xr.Dataset, source: str | None, tolerance: float = 1e-6
-) -> list[Problem]:
-    """Every problem with ``ds`` as a recording (see the module docstring)."""
-    problems: list[Problem] = []
-    if "time" not in ds.variables:
-        names = ", ".join(f"'{v}'" for v in ds.variables) or "none"
-        return [_problem(f"no 'time' coordinate; the variables are {names}", source)]
-    time_var = ds.variables["time"]
-    if time_var.dims != ("time",):
-        problems.append(
-            _problem(f"time must have dims ('time',), got {time_var.dims}", source, "time")
-        )
-    elif not np.issubdtype(time_var.dtype, np.number) or np.iscomplexobj(time_var.values):
-        problems.append(
-            _problem(f"time must be real numbers in s, got dtype {time_var.dtype}", source, "time")
-        )
-    else:
-        unit = str(time_var.attrs.get("units", "s")).strip()
-        if unit not in _TIME_UNITS:
-            problems.append(
-                _problem(f"time must be in s, the file says '{unit}'", source, "time")
-            )
-        problems += _check_time(np.asarray(time_var.values, dtype=float), source, tolerance)
-    if not ds.data_vars:
-        problems.append(_problem("no channels (data variables besides time)", source))
-    for name, var in ds.data_vars.items():
-        where = str(name)
-        if var.dims != ("time",):
-            problems.append(
-                _problem(f"a channel must have dims ('time',), got {var.dims}", source, where)
-            )
-            continue
-        if (
-            not (np.issubdtype(var.dtype, np.number) or np.issubdtype(var.dtype, np.bool_))
-            or np.iscomplexobj(var.values)
-        ):
-            problems.append(
-                _problem(f"a channel must be real numbers, got dtype {var.dtype}", source, where)
-            )
-            continue
-        values = np.asarray(var.values, dtype=float)
-        finite = np.isfinite(values)
-        if not finite.all():
-            bad = np.flatnonzero(~finite)
-            problems.append(
-                _problem(
-                    f"{bad.size} value(s) are NaN or infinite, the first at sample {bad[0]}",
-                    source,
-                    where,
-                )
-            )
-        kind = var.attrs.get("kind")
-        if kind is not None and kind not in KINDS:
-            problems.append(
-                _problem(f"kind must be one of {', '.join(KINDS)}; got {kind!r}", source, where)
-            )
-    rate = ds.attrs.get("sampling_rate_hz")
-    if rate is not None and not problems:
-        time = np.asarray(ds["time"].values, dtype=float)
-        actual = (time.size - 1) / (time[-1] - time[0])
-        try:
-            rate = float(rate)
-        except (TypeError, ValueError):
-            rate = float("nan")
-        if not math.isclose(rate, actual, rel_tol=max(tolerance, 1e-9)):
-            problems.append(
-                _problem(
-                    f"attribute sampling_rate_hz = {ds.attrs['sampling_rate_hz']!r} Hz "
-                    f"disagrees with the time coordinate ({actual!r} Hz)",
-                    source,
-                )
-            )
-    return problems
-
-
-def _normalised(ds: xr.Dataset) -> xr.Dataset:
-    """A copy of a checked recording with float channels, units, time attributes and rate."""
-    time = np.asarray(ds["time"].values, dtype=float)
-    channels = {
-        name: ("time", np.asarray(var.values, dtype=float),
-               {**var.attrs, "units": str(var.attrs.get("units", ""))})
-        for name, var in ds.data_vars.items()
-    }
-    attrs = {**ds.attrs, "sampling_rate_hz": float((time.size - 1) / (time[-1] - time[0]))}
-    return xr.Dataset(
-        channels,
-        coords={"time": ("time", time, {**ds["time"].attrs, "units": "s"})},
-        attrs=attrs,
-    )
-
-
-def recording_from_arrays(
-    time: ArrayLike,
-    channels: Mapping[str, ArrayLike],
-    units: Mapping[str, str] | None = None,
-    kinds: Mapping[str, str] | None = None,
-    *,
-    attrs: Mapping[str, Any] | None = None,
-    sampling_tolerance: float = 1e-6,
-) -> xr.Dataset:
-    """Build a recording (see the module docstring) from arrays.
-
-    Parameters
-    ----------
-    time : array_like, shape (n,)
-        Sample times (s), uniformly spaced.
-    channels : mapping of str to array_like, each shape (n,)
-        The channels, by name, in their own units.
-    units : mapping of str to str, optional
-        Unit of each channel (e.g. ``{"acc": "m/s2"}``); channels left out get ``""``.
-    kinds : mapping of str to str, optional
-        ``"input"``, ``"output"`` or ``"drive"`` for some or all channels.
-    attrs : mapping, optional
-        Further dataset attributes (e.g. test name); ``sampling_rate_hz`` is set here.
-    sampling_tolerance : float, optional
-        Largest allowed deviation of a time step from the mean step, relative to it.
-
-    Returns
-    -------
-    xarray.Dataset
-        The recording.
-
-    Raises
-    ------
-    ModelError
-        If the time vector or a channel is malformed (all problems at once).
-    LabelError
-        If ``units`` or ``kinds`` name a channel that is not in ``channels``.
-    """
-    names = [str(n) for n in channels]
-    units = dict(units or {})
-    kinds = dict(kinds or {})
-    check_labels("channel", units, names)
-    check_labels("channel", kinds, names)
-    time = np.asarray(time)
-    if time.ndim != 1:
-        raise ModelError([Problem("time", f"must be one-dimensional, got shape {time.shape}")])
-    n = time.shape[0]
-    problems: list[Problem] = []
-    variables: dict[str, tuple] = {}
-    for name, values in channels.items():
-        values = np.asarray(values)
-        if values.ndim != 1 or values.shape[0] != n:
-            problems.append(
-                Problem(str(name), f"must have shape ({n},) like time, got {values.shape}")
-            )
-            continue
-        attributes = {"units": str(units.get(name, ""))}
-        if name in kinds:
-            attributes["kind"] = kinds[name]
-        variables[str(name)] = ("time", values, attributes)
-    if problems:
-        raise ModelError(problems)
-    ds = xr.Dataset(
-        variables,
-        coords={"time": ("time", time, {"units": "s"})},
-        attrs=dict(attrs or {}),
-    )
-    ds.attrs.pop("sampling_rate_hz", None)
-    problems = recording_problems(ds, None, sampling_tolerance)
-    if problems:
-        raise ModelError(problems)
-    return _normalised(ds)
-
-
 def _file_format(path: Path, format: str | None) -> str:
     if format is not None:
         if format not in ("netcdf", "csv"):
-            raise ValueError(f"format must be 'netcdf' or 'csv', got {format!r}")
+            raise InputError(f"format must be 'netcdf' or 'csv', got {format!r}")
         return format
     suffix = path.suffix.lower()
     if suffix in _NETCDF_SUFFIXES:
         return "netcdf"
     if suffix in _CSV_SUFFIXES:
         return "csv"
-    raise ModelError(
+    raise InputError(
         f"unknown file type '{path.suffix}'; expected netCDF "
         f"({', '.join(_NETCDF_SUFFIXES)}) or CSV ({', '.join(_CSV_SUFFIXES)}), "
         "or pass format='netcdf' or 'csv'",
@@ -311,7 +80,7 @@ def _read_csv(path: Path, tolerance: float) -> xr.Dataset:
         None,
     )
     if header_at is None:
-        raise ModelError("the file has no header line (and no data)", source=source)
+        raise InputError("the file has no header line (and no data)", source=source)
     header_line = lines[header_at]
     delimiter = max(",;\t", key=header_line.count)
     if header_line.count(delimiter) == 0:
@@ -344,7 +113,7 @@ def _read_csv(path: Path, tolerance: float) -> xr.Dataset:
         )
     else:
         t = lowered.index("time")
-        if units[t] not in ("",) + _TIME_UNITS:
+        if units[t] not in ("",) + TIME_UNITS:
             problems.append(
                 Problem(
                     "time", f"time must be in s, the header says '{units[t]}'", source,
@@ -357,17 +126,17 @@ def _read_csv(path: Path, tolerance: float) -> xr.Dataset:
             problems.append(Problem(name, "column name appears twice", source, header_at + 1))
         seen.add(name)
     if problems:
-        raise ModelError(problems, source=source)
+        raise InputError(problems, source=source)
 
     body = "\n".join(lines[header_at + 1 :])
     if not any(line.split("#", 1)[0].strip() for line in lines[header_at + 1 :]):
-        raise ModelError("the file has a header but no data rows", source=source)
+        raise InputError("the file has a header but no data rows", source=source)
     try:
         data = np.loadtxt(
             io.StringIO(body), delimiter=delimiter, comments="#", ndmin=2, dtype=float
         )
     except ValueError:
-        raise ModelError(
+        raise InputError(
             [_csv_diagnosis(lines, header_at, delimiter, names, source)], source=source
         ) from None
     t = lowered.index("time")
@@ -381,7 +150,7 @@ def _read_csv(path: Path, tolerance: float) -> xr.Dataset:
     )
     problems = recording_problems(ds, source, tolerance)
     if problems:
-        raise ModelError(problems, source=source)
+        raise InputError(problems, source=source)
     return ds
 
 
@@ -430,12 +199,12 @@ def _read_netcdf(path: Path, tolerance: float) -> xr.Dataset:
     except (OSError, ValueError, KeyError, TypeError) as exc:
         if isinstance(exc, FileNotFoundError):
             raise
-        raise ModelError(
+        raise InputError(
             f"cannot be read as netCDF4/HDF5 (engine h5netcdf): {exc}", source=source
         ) from exc
     problems = recording_problems(ds, source, tolerance)
     if problems:
-        raise ModelError(problems, source=source)
+        raise InputError(problems, source=source)
     return ds
 
 
@@ -448,7 +217,7 @@ def _native_format(path: Path, format: str | None) -> str | None:
             return format
         if format in FORMATS:
             return None
-        raise ValueError(f"format must be one of netcdf, csv, {', '.join(FORMATS)}; "
+        raise InputError(f"format must be one of netcdf, csv, {', '.join(FORMATS)}; "
                          f"got {format!r}")
     suffix = path.suffix.lower()
     if suffix in _NETCDF_SUFFIXES:
@@ -504,7 +273,7 @@ def read_recording(
         polyphase filter of :func:`railrig.identification.preprocess.align`.  Default: the highest
         rate.
     fill : {"linear", "zero"}, optional
-        What to do with NaN samples (drop-outs); default: a ModelError naming the channel.
+        What to do with NaN samples (drop-outs); default: a InputError naming the channel.
     detrend : {"constant", "linear"}, optional
         Remove each channel's mean or line after reading.
     band : (float or None, float or None), optional
@@ -523,13 +292,12 @@ def read_recording(
 
     Raises
     ------
-    ModelError
+    InputError
         If the file cannot be read, a channel is missing or malformed, a unit does not match
         the model, ...; each problem names the file and the channel or dataset.
     FileNotFoundError
         If there is no such file.
     """
-    from . import preprocess
     from .channelmap import ChannelMap, load_channel_map, map_channels
 
     path = Path(path)
@@ -548,10 +316,10 @@ def read_recording(
             path, sampling_tolerance)
         if cmap is None:
             ds = _select(ds, names, source)
-            ds = _normalised(ds)
+            ds = normalised(ds)
             raw = None
         else:
-            raw = _raw_from_recording(_normalised(ds))
+            raw = _raw_from_recording(normalised(ds))
     else:
         from .formats import read_channels
 
@@ -570,7 +338,7 @@ def read_recording(
             missing = [n for n in names if n not in by_name]
             if missing:
                 shown = ", ".join(f"'{c.name}'" for c in raw)
-                raise ModelError([Problem(n, f"no such channel in the file; it has {shown}",
+                raise InputError([Problem(n, f"no such channel in the file; it has {shown}",
                                           source) for n in missing], source=source)
             raw = [by_name[n] for n in names]
             kinds = [None] * len(raw)
@@ -586,7 +354,7 @@ def read_recording(
         names_seen = [c.name for c in fixed]
         dup = sorted({n for n in names_seen if names_seen.count(n) > 1})
         if dup:
-            raise ModelError(f"channel name(s) {', '.join(dup)} occur twice; select channels "
+            raise InputError(f"channel name(s) {', '.join(dup)} occur twice; select channels "
                              "or use a channel map", source=source)
         previous = ds.attrs if native is not None else {}
         ds = preprocess.align(fixed, kinds, rate_hz=rate_hz, source=source)
@@ -623,7 +391,7 @@ def _select(ds: xr.Dataset, names: list[str] | None, source: str) -> xr.Dataset:
     try:
         check_labels("channel", names, [str(v) for v in ds.data_vars])
     except LabelError as exc:
-        raise ModelError(str(exc), source=source) from exc
+        raise InputError(str(exc), source=source) from exc
     return ds[names]
 
 
@@ -659,15 +427,15 @@ def write_recording(
 
     Raises
     ------
-    ModelError
+    InputError
         If ``ds`` is not a valid recording, or a channel name cannot be a CSV header.
     """
     path = Path(path)
     kind = _file_format(path, format)
     problems = recording_problems(ds, f"recording for {path}")
     if problems:
-        raise ModelError(problems, source=str(path))
-    ds = _normalised(ds)
+        raise InputError(problems, source=str(path))
+    ds = normalised(ds)
     if kind == "netcdf":
         _require_h5py()
         with atomic_path(path) as tmp:
@@ -676,7 +444,7 @@ def write_recording(
     names = [str(n) for n in ds.data_vars]
     bad = [n for n in names if re.search(r"[\[\]\n\r#]", n) or n != n.strip() or not n]
     if bad:
-        raise ModelError(
+        raise InputError(
             [Problem(n, "a CSV channel name cannot contain [ ] # or newlines, or be padded")
              for n in bad],
             source=str(path),
