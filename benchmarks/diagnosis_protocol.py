@@ -1,13 +1,22 @@
 """The diagnosis evaluation protocol of docs/diagnosis-and-sweeps.md, end to end.
 
 Builds (or reuses, in DIR) the training set and the held-out sets of two vehicle/stand pairs
-with `railrig dataset --features recorded` (a full simulated 120-s stand test per case), then
-prints `railrig evaluate` for each pair, and the channel check of the coach.
+with `railrig dataset`, then prints `railrig evaluate` for each pair.
 
-    python benchmarks/diagnosis_protocol.py [DIR]      (default /tmp/railrig-protocol)
+    python benchmarks/diagnosis_protocol.py [DIR] [--drive random|track]
 
-About 1200 simulated tests: 30-60 minutes on one core.  Every step is a command shown in
-the docs; this script only runs them in order.
+``--drive random`` (the recommended diagnostic test, the default): every actuator driven by
+its own uncorrelated band-limited noise, FRF features.  The training sets are exact features
+plus the coherence error model and the error floor measured by `--check-channels 4` on
+simulated healthy tests; every held-out set is features of full simulated 120-s random tests
+(`--features recorded`), so the diagnosers are scored on recordings they never saw, made with
+other seeds and scatter.  About 220 simulated tests and 1000 exact cases: 10-15 minutes on one
+core.
+
+``--drive track``: the track-replay test with band-energy features, every set from simulated
+120-s tests (about 1200 simulated tests: 30-60 minutes on one core).
+
+Every step is a command shown in the docs; this script only runs them in order.
 """
 
 from __future__ import annotations
@@ -20,8 +29,11 @@ TRAIN_SCATTER = ["--tolerance", "0.03", "--damper-tolerance", "0.05", "--damper-
                  "--gain-error", "0.02"]
 TEST_SCATTER = ["--tolerance", "0.04", "--damper-tolerance", "0.06",
                 "--damper-drift=-0.15:0.15", "--gain-error", "0.03"]
-COMMON = ["--features", "recorded", "--duration", "120", "--no-progress", "--scheduler",
-          "serial"]
+COMMON = ["--duration", "120", "--no-progress", "--scheduler", "serial"]
+# with the random test the drive is measured: sensors on the driven side of the primary
+# suspension (axleboxes, pistons, the stand's foundation) add little to it and are left out
+EXCLUDE = {"coach-on-stand": ["--exclude-channel", "axlebox"],
+           "freight-wagon-hydraulic-stand": ["--exclude-channel", "axlebox|piston|foundation"]}
 PAIRS = {
     "coach-on-stand": ["elements.secondary_1L.c[2]+elements.primary_3R.c[2]",
                        "elements.secondary_2R.c[2]+elements.secondary_1R.k[2]",
@@ -47,10 +59,18 @@ def paths(model: str, field: str) -> list[str]:
                             components=(2,))
 
 
-def build(model: str, d: Path) -> list[Path]:
-    out = {k: d / f"{model}-{k}.nc" for k in ("train", "dampers", "springs", "doubles")}
+def build(model: str, d: Path, drive: str) -> list[Path]:
+    tag = "" if drive == "track" else "-random"
+    out = {k: d / f"{model}{tag}-{k}.nc" for k in ("train", "dampers", "springs", "doubles")}
+    if drive == "track":
+        train_opts = ["--features", "recorded", "--conditions", "10"]
+        test_opts = ["--features", "recorded"]
+    else:
+        train_opts = ["--drive", "random", "--features", "exact", "--check-channels", "4",
+                      "--conditions", "16", *EXCLUDE[model]]
+        test_opts = ["--drive", "random", "--features", "recorded", *EXCLUDE[model]]
     jobs = {
-        "train": ["--preset", "vertical-suspension", "--conditions", "10", "--healthy", "3",
+        "train": ["--preset", "vertical-suspension", "--healthy", "3",
                   "--severities", "0.3:0.8", "--draws", "2", "--seed", "1", *TRAIN_SCATTER],
         "dampers": ["--candidates", *paths(model, "c"), "--conditions", "5", "--healthy",
                     "2", "--severities", "0.5", "--seed", "101", *TEST_SCATTER],
@@ -62,18 +82,30 @@ def build(model: str, d: Path) -> list[Path]:
     }
     for kind, args in jobs.items():
         if not out[kind].exists():
-            railrig("dataset", model, *args, *COMMON, "--out", str(out[kind]))
+            extra = train_opts if kind == "train" else test_opts
+            text = railrig("dataset", model, *args, *extra, *COMMON, "--out", str(out[kind]))
+            if kind == "train" and drive == "random":
+                print(text[:text.index("# Data card")].rstrip())  # the channel check
     return [out[k] for k in ("train", "dampers", "springs", "doubles")]
 
 
-def main(d: Path) -> None:
+def main(d: Path, drive: str) -> None:
     d.mkdir(parents=True, exist_ok=True)
     for model in PAIRS:
-        train, *tests = build(model, d)
+        train, *tests = build(model, d, drive)
         print(f"$ railrig evaluate {train.name} " + " ".join(f"--test {t.name}" for t in tests))
+        plot = d / f"{model}{'' if drive == 'track' else '-random'}-reliability.png"
         print(railrig("evaluate", str(train), *[a for t in tests for a in ("--test", str(t))],
-                      "--plot", str(d / f"{model}-reliability.png")))
+                      "--plot", str(plot)))
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path("/tmp/railrig-protocol"))
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("dir", nargs="?", default="/tmp/railrig-protocol",
+                    help="where the datasets are built (reused when present)")
+    ap.add_argument("--drive", choices=("random", "track"), default="random",
+                    help="the stand test (default random)")
+    ns = ap.parse_args()
+    main(Path(ns.dir), ns.drive)

@@ -80,11 +80,14 @@ def register(sub) -> None:
                    help="'recorded': features of a full simulated stand test per case (the "
                    "processing of diagnosis time; slower); 'exact': expected features plus "
                    "a modelled test error (default)")
+    _add_drive(p)
     p.add_argument("--exclude-channel", action="append", default=[], metavar="NAME|REGEX",
                    help="leave a channel out of the features (repeatable), e.g. 'axlebox'")
     p.add_argument("--check-channels", type=int, default=0, metavar="N",
                    help="first compare recorded and exact features of N simulated healthy "
-                   "tests per channel and print the verdict (quantitative reliability check)")
+                   "tests per channel and print the verdict (quantitative reliability check); "
+                   "with --drive random it also measures the error floor that the exact "
+                   "route adds to the coherence model")
     p.add_argument("--drop-unreliable", action="store_true",
                    help="with --check-channels: leave the channels found unreliable out")
     add_result_file_argument(p, "out", "dataset file (.nc/.parquet)", legacy="--out",
@@ -153,9 +156,14 @@ def register(sub) -> None:
     add_output_argument(p)
     p.set_defaults(func=cmd_evaluate)
 
-    p = sub.add_parser("fault-run", help="simulate a stand test (track drive) of a faulted "
-                       "vehicle and save the recording")
+    p = sub.add_parser("fault-run", help="simulate a stand test (track replay, or the "
+                       "diagnostic random test) of a faulted vehicle and save the recording",
+                       description="Simulate a stand test of a faulted vehicle and save the "
+                       "recording (with --drive random the drives are recorded too). Example: "
+                       "railrig fault-run coach-on-stand --fault "
+                       "'elements.primary_1L.c[2]=0.5' --drive random --duration 120 -o run.nc")
     add_model_argument(p)
+    _add_drive(p, default=None)
     p.add_argument("--fault", action="append", default=[], metavar="PATH=FACTOR",
                    help="degrade a parameter (repeatable), e.g. elements.secondary_1L.c[2]=0.3")
     p.add_argument("--diagnoser", metavar="FILE",
@@ -188,6 +196,16 @@ def register(sub) -> None:
     add_output_argument(p)
     add_channels_arguments(p)
     p.set_defaults(func=cmd_diagnose)
+
+
+def _add_drive(p, default: str | None = "track") -> None:
+    p.add_argument("--drive", choices=("track", "random"), default=default,
+                   help="the stand test: 'track' replays the track (band-energy and "
+                   "transmissibility features), 'random' drives every actuator with its own "
+                   "uncorrelated band-limited noise and records the drives (FRF features, the "
+                   "recommended diagnostic test)" + (
+                       "; default track" if default else
+                       "; default: the diagnoser's, else track"))
 
 
 def _add_scheduler(p, default=None) -> None:
@@ -320,7 +338,7 @@ def cmd_dataset(args) -> int:
         pairs.append((parts[0], parts[1]))
     from ..diagnosis.features import default_feature_set, select_channels
 
-    fs = default_feature_set(model)
+    fs = default_feature_set(model, test=args.drive)
     excluded = list(args.exclude_channel)
     if excluded:
         fs = select_channels(fs, exclude=excluded)
@@ -336,6 +354,11 @@ def cmd_dataset(args) -> int:
             print(channel_check_table(check))
             bad = [str(c) for c, ok in zip(check["channel"].values, check["reliable"].values,
                                            strict=True) if not ok]
+            if "error_floor" in check:
+                import dataclasses
+
+                fs = dataclasses.replace(fs, error_floor=tuple(
+                    float(v) for v in check["error_floor"].values))
             if bad and args.drop_unreliable:
                 fs = select_channels(fs, exclude=bad)
                 excluded += bad
@@ -497,8 +520,11 @@ def cmd_fault_run(args) -> int:
             model.get_parameter(f.path)
     if args.diagnoser:
         fs = FeatureSet.from_dict(load_diagnoser(args.diagnoser).feature_set)
+        if args.drive is not None and args.drive != fs.test:
+            raise InputError(f"--drive {args.drive}: the diagnoser '{args.diagnoser}' was "
+                             f"trained on features of the {fs.test} test")
     else:
-        fs = default_feature_set(model)
+        fs = default_feature_set(model, test=args.drive or "track")
     cond = OperatingCondition(payload_kg=args.payload, speed_m_s=args.speed, noise=args.noise,
                               seed=args.seed, tolerance=args.tolerance,
                               damper_tolerance=args.damper_tolerance,

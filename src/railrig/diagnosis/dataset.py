@@ -113,11 +113,18 @@ class DataCard:
                if self.excluded_channels else ""),
             f"- simulated test duration {self.duration_s:g} s at "
             f"{fs['sampling_rate_hz']:g} Hz; seed {self.seed}",
-            f"- features ({len(fs['names'])}): band energies of {len(fs['channels'])} "
-            f"acceleration channels in bands {fs['bands']} Hz, transmissibilities of "
-            f"{len(fs['pairs'])} adjacent-body pairs, {len(fs['peaks'])} identified modes "
-            "(peak frequency, half-power damping)",
-            f"- drive: {fs['drive']}",
+            (f"- features ({len(fs['names'])}): band energies of {len(fs['channels'])} "
+             f"acceleration channels in bands {fs['bands']} Hz, transmissibilities of "
+             f"{len(fs['pairs'])} adjacent-body pairs, {len(fs['peaks'])} identified modes "
+             "(peak frequency, half-power damping)" if fs.get("test", "track") == "track" else
+             f"- features ({len(fs['names'])}): FRF band means (log10 magnitude, phase) from "
+             f"{len(fs['drives'])} uncorrelated random drives to {len(fs['channels'])} "
+             f"acceleration channels in bands {fs['bands']} Hz (Welch segments "
+             f"{fs['segment_s']:g} s, multiple-input H1)"
+             + ("; training error = coherence model plus the error floor measured on "
+                "recordings" if fs.get("error_floor") else "")),
+            (f"- drive: {fs['drive']}" if fs.get("test", "track") == "track" else
+             f"- drive: diagnostic random test, {fs['random_drive']}"),
             f"- railrig {self.railrig_version}", "", self.notes, "",
         ]
         return "\n".join(lines)
@@ -253,7 +260,7 @@ def build_dataset(model: Model, *, candidates: Sequence[str], n_conditions: int 
                               gain_error=gain_error)
     scen = fault_scenarios(list(candidates), conds, severities=severities, healthy=healthy,
                            pairs=pairs, seed=seed, random_severity=per_severity)
-    analysis = (FeatureAnalysis(fs) if features == "exact" else
+    analysis = (FeatureAnalysis(fs, duration_s=float(duration_s)) if features == "exact" else
                 RecordedFeatureAnalysis(fs, duration_s=float(duration_s), seed=int(seed)))
     res = run_sweep(inst, [s.to_values() for s in scen], analysis, builder=build_case,
                     scheduler=scheduler, store=store, chunk_size=chunk_size, progress=progress)
@@ -261,7 +268,14 @@ def build_dataset(model: Model, *, candidates: Sequence[str], n_conditions: int 
     ok = (table["status"] == "ok").to_numpy()
     names = fs.names
     X = table.loc[ok, names].to_numpy(float)
-    if features == "exact":
+    if features == "exact" and fs.test == "random":
+        # the per-case coherence model plus the measured error floor (see channel_check)
+        sd = table.loc[ok, [f"sd:{n}" for n in names]].to_numpy(float)
+        if fs.error_floor:
+            sd = np.sqrt(sd ** 2 + np.asarray(fs.error_floor, float)[None, :] ** 2)
+        if math.isfinite(duration_s):
+            X = X + np.random.default_rng([int(seed), 4]).standard_normal(X.shape) * sd
+    elif features == "exact":
         X = measurement_error(X, fs, duration_s, np.random.default_rng([int(seed), 4]))
     kept = [s for s, good in zip(scen, ok, strict=True) if good]
     labels = [s.label for s in kept]
@@ -344,6 +358,8 @@ def model_of(ds: xr.Dataset) -> Model:
 
 
 def _units(fs: FeatureSet) -> list[str]:
+    if fs.test == "random":
+        return ["log10((m/s2)/m)", "rad"] * (len(fs.names) // 2)
     u = ["log10((m/s2)^2)"] * (len(fs.channels) * len(fs.bands))
     return u + ["log10(1)"] * (len(fs.pairs) * len(fs.bands)) + ["Hz", "1"] * len(fs.peaks)
 
@@ -481,6 +497,8 @@ def channel_check(model: Model, fs: FeatureSet, *, n_runs: int = 3, duration_s: 
     conds = sample_conditions(int(n_runs), seed=seed, payload_kg=payload_kg,
                               speed_m_s=speed_m_s, noise=noise, tolerance=0.0)
     inst = fs.instrument(model)
+    if fs.test == "random":
+        return _random_channel_check(inst, fs, conds, duration_s, seed, threshold)
     sd = feature_error_sd(fs, duration_s)
     n_peak = 2 * len(fs.peaks)
     rows = []
@@ -508,6 +526,49 @@ def channel_check(model: Model, fs: FeatureSet, *, n_runs: int = 3, duration_s: 
                "units": "z in units of the modelled standard deviation"})
 
 
+def _random_channel_check(inst: Model, fs: FeatureSet, conds, duration_s: float, seed: int,
+                          threshold: float) -> xr.Dataset:
+    """:func:`channel_check` of the random test: ``z = (recorded − exact)/sd`` with ``sd``
+    the coherence model of each case (:mod:`railrig.diagnosis.frftest`); a channel's verdict
+    is the rms of z over its FRF magnitudes.  Also the *error floor* per feature,
+    ``sqrt(max(mean d² − mean sd², 0))`` over the runs (d = recorded − exact): the part of the
+    error the coherence model does not explain."""
+    from .faults import Scenario, apply_scenario
+    from .features import (
+        case_seed,
+        faulted_features,
+        feature_channel,
+        features_from_recording,
+        simulate_faulted_run,
+    )
+
+    d_rows, sd_rows = [], []
+    for cond in conds:
+        sc = Scenario((), cond)
+        fm = apply_scenario(inst, sc)
+        rec = simulate_faulted_run(fm, fs, duration_s=duration_s, seed=case_seed(sc, seed))
+        x_rec = features_from_recording(rec, fs).values
+        ex = faulted_features(fm, fs, duration_s)
+        d_rows.append(x_rec - ex.values)
+        sd_rows.append(ex["sd"].values)
+    d, sd = np.array(d_rows), np.array(sd_rows)
+    z = d / sd
+    names = fs.names
+    floor = np.sqrt(np.maximum(np.mean(d ** 2, axis=0) - np.mean(sd ** 2, axis=0), 0.0))
+    ch_rms = np.array([float(np.sqrt(np.mean(z[:, [k for k, n in enumerate(names)
+                                                   if feature_channel(n) == c
+                                                   and n.startswith("frf_magnitude")]] ** 2)))
+                       for c in fs.channels])
+    return xr.Dataset(
+        {"z": (("run", "feature"), z), "mean_z": ("feature", z.mean(axis=0)),
+         "rms_z": ("feature", np.sqrt(np.mean(z ** 2, axis=0))),
+         "error_floor": ("feature", floor),
+         "channel_rms_z": ("channel", ch_rms), "reliable": ("channel", ch_rms <= threshold)},
+        coords={"run": np.arange(len(conds)), "feature": names, "channel": list(fs.channels)},
+        attrs={"threshold": float(threshold), "duration_s": float(duration_s),
+               "test": "random", "units": "z in units of the modelled standard deviation"})
+
+
 def channel_check_table(check: xr.Dataset) -> str:
     """One line per channel: rms z of its band energies and the verdict."""
     lines = [f"channel check: recorded minus exact features over {check.sizes['run']} "
@@ -517,6 +578,8 @@ def channel_check_table(check: xr.Dataset) -> str:
     for c, r, ok in zip(check["channel"].values, check["channel_rms_z"].values,
                         check["reliable"].values, strict=True):
         lines.append(f"  {c!s:34s} {r:8.2f}  {'ok' if ok else 'UNRELIABLE'}")
+    from .features import feature_channel
+
     q = (0.05, 0.25, 0.5, 0.75, 0.95)
     normal = (-1.645, -0.674, 0.0, 0.674, 1.645)  # standard normal quantiles
     z = check["z"].values
@@ -524,11 +587,12 @@ def channel_check_table(check: xr.Dataset) -> str:
     for verdict in (True, False):
         chans = [str(c) for c, ok in zip(check["channel"].values, check["reliable"].values,
                                          strict=True) if bool(ok) == verdict]
-        cols = [k for k, n in enumerate(names) if n.startswith("energy:")
-                and n.split(":")[1] in chans]
+        lead = "frf_magnitude:" if check.attrs.get("test") == "random" else "energy:"
+        cols = [k for k, n in enumerate(names) if n.startswith(lead)
+                and feature_channel(n) in chans]
         if cols:
             got = np.quantile(z[:, cols].ravel(), q)
-            lines.append(f"  energy z of the {'reliable' if verdict else 'unreliable'} "
+            lines.append(f"  {lead[:-1]} z of the {'reliable' if verdict else 'unreliable'} "
                          f"channels ({z[:, cols].size} values), quantiles 5/25/50/75/95 %: "
                          + " ".join(f"{v:+.2f}" for v in got) + "  (assumed N(0, 1): "
                          + " ".join(f"{v:+.2f}" for v in normal) + ")")

@@ -47,6 +47,9 @@ import xarray as xr
 from ..errors import AnalysisError, InputError, ModelError, check_labels
 from ..model import Model, Output
 from .faults import FaultedModel, OperatingCondition, Scenario, apply_scenario, sensor_gains
+from .frftest import RandomDrive
+
+TESTS = ("track", "random")  # the stand tests a feature set can describe
 
 __all__ = [
     "StandDrive",
@@ -65,6 +68,10 @@ __all__ = [
     "select_channels",
     "simulate_faulted_run",
     "RecordedFeatureAnalysis",
+    "RandomDrive",
+    "faulted_features",
+    "feature_channel",
+    "with_phase_reference",
 ]
 
 
@@ -140,7 +147,7 @@ class FeatureSet:
     channels : tuple of str
         Acceleration outputs (m/s²) used.
     bands : tuple of (float, float)
-        Frequency bands, Hz.
+        Frequency bands, Hz (of the band energies, or of the FRF band means).
     pairs : tuple of (str, str)
         (A, B) channel pairs for transmissibilities.
     peaks : tuple of (str, float, float)
@@ -150,6 +157,29 @@ class FeatureSet:
     frequency_step_hz : float
         Grid step of the exact route, Hz.
     drive : StandDrive
+        The track replay (``test="track"``).
+    extra_outputs : tuple of Output
+        Accelerometers the feature set adds to the model (:meth:`instrument`).
+    test : {"track", "random"}
+        The stand test: ``"track"`` replays the track (auto-spectrum features above),
+        ``"random"`` is the diagnostic random test with FRF features
+        (:mod:`railrig.diagnosis.frftest`).
+    drives : tuple of str
+        Random test: the recorded drives (the stand's driven inputs, :func:`drive_inputs`).
+    random_drive : RandomDrive
+        Random test: level, band and shaping filter of each drive.
+    segment_s : float
+        Random test: Welch segment length, s (bin spacing ``1/segment_s``).
+    oversample : int
+        Random test: simulation rate over the sampling rate (sets the FOH factor).
+    phase_reference : tuple of float
+        Random test: the nominal model's phase of every (channel, drive, band), rad; phases
+        are taken within ±π of it.
+    error_floor : tuple of float
+        Random test: per feature, the standard deviation of the recorded-minus-exact error
+        that the coherence model does not explain (window leakage of the long-memory modes),
+        measured on healthy simulated tests by :func:`railrig.diagnosis.dataset.channel_check`;
+        empty when not measured.
     """
 
     channels: tuple[str, ...]
@@ -160,10 +190,29 @@ class FeatureSet:
     frequency_step_hz: float = 0.05
     drive: StandDrive = field(default_factory=StandDrive)
     extra_outputs: tuple[Output, ...] = ()
+    test: str = "track"
+    drives: tuple[str, ...] = ()
+    random_drive: RandomDrive = field(default_factory=RandomDrive)
+    segment_s: float = 10.0
+    oversample: int = 4
+    phase_reference: tuple[float, ...] = ()
+    error_floor: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.test not in TESTS:
+            raise InputError(f"feature set: test must be one of {', '.join(TESTS)}, got "
+                             f"{self.test!r}")
+        if self.test == "random" and not self.drives:
+            raise InputError("feature set of the random test: name the recorded drives "
+                             "(drives=...)")
 
     @property
     def names(self) -> list[str]:
         """Feature names, in the order of every feature vector."""
+        if self.test == "random":
+            from .frftest import frf_feature_names
+
+            return frf_feature_names(self)
         out = [f"energy:{c}:{_band(b)}" for c in self.channels for b in self.bands]
         out += [f"transmissibility:{a}>{b}:{_band(bd)}" for a, b in self.pairs
                 for bd in self.bands]
@@ -183,6 +232,11 @@ class FeatureSet:
                 "frequency_step_hz": self.frequency_step_hz,
                 "drive": dict(vars(self.drive)),
                 "extra_outputs": [dict(vars(o)) for o in self.extra_outputs],
+                "test": self.test, "drives": list(self.drives),
+                "random_drive": dict(vars(self.random_drive)), "segment_s": self.segment_s,
+                "oversample": self.oversample,
+                "phase_reference": [float(v) for v in self.phase_reference],
+                "error_floor": [float(v) for v in self.error_floor],
                 "names": self.names}
 
     @classmethod
@@ -195,7 +249,13 @@ class FeatureSet:
                    drive=StandDrive(**d["drive"]),
                    extra_outputs=tuple(
                        Output(**{k: tuple(v) if isinstance(v, list) else v
-                                 for k, v in o.items()}) for o in d.get("extra_outputs", [])))
+                                 for k, v in o.items()}) for o in d.get("extra_outputs", [])),
+                   test=str(d.get("test", "track")), drives=tuple(d.get("drives", ())),
+                   random_drive=RandomDrive(**d.get("random_drive", {})),
+                   segment_s=float(d.get("segment_s", 10.0)),
+                   oversample=int(d.get("oversample", 4)),
+                   phase_reference=tuple(float(v) for v in d.get("phase_reference", ())),
+                   error_floor=tuple(float(v) for v in d.get("error_floor", ())))
 
     def instrument(self, model: Model) -> Model:
         """``model`` with the feature set's extra accelerometers added (those it lacks)."""
@@ -256,8 +316,13 @@ def _adjacent(model: Model, a: str, b: str) -> bool:
 
 
 def default_feature_set(model: Model, *, extra_bodies: Sequence[str] | None = None,
-                        drive: StandDrive = StandDrive(), **kw: Any) -> FeatureSet:
+                        drive: StandDrive = StandDrive(), test: str = "track",
+                        **kw: Any) -> FeatureSet:
     """A feature set for a vehicle on a stand.
+
+    With ``test="random"`` (the diagnostic random test, :mod:`railrig.diagnosis.frftest`) the
+    same channels give FRF features from every driven input (no pairs, no peak windows), and
+    the phase reference is the nominal model's.
 
     Adds corner accelerometers on ``extra_bodies`` (default: every body that is not a wheelset),
     uses every acceleration output along an actuator's direction (vertical ones on a vertical
@@ -287,8 +352,25 @@ def default_feature_set(model: Model, *, extra_bodies: Sequence[str] | None = No
                     and abs(oa.point[0] - ob.point[0]) < 2.0):
                 pairs.append((oa.name, ob.name))
     peaks = [(o.name, 0.5, 3.0) if o.body == "carbody" else (o.name, 5.0, 12.0) for o in keep]
+    if test == "random":
+        fs = FeatureSet(channels=tuple(o.name for o in keep), drive=drive, extra_outputs=extra,
+                        test="random", drives=tuple(n for n, _ in drive_inputs(inst)), **kw)
+        return with_phase_reference(fs, model)
+    if test != "track":
+        raise InputError(f"test must be one of {', '.join(TESTS)}, got {test!r}")
     return FeatureSet(channels=tuple(o.name for o in keep), pairs=tuple(pairs),
                       peaks=tuple(peaks), drive=drive, extra_outputs=extra, **kw)
+
+
+def with_phase_reference(fs: FeatureSet, model: Model) -> FeatureSet:
+    """A random-test feature set with the phase reference of ``model`` (nominal, no noise)."""
+    import dataclasses
+
+    from .frftest import expected_random_features
+
+    free = dataclasses.replace(fs, phase_reference=())
+    x = expected_random_features(apply_scenario(fs.instrument(model), Scenario()), free).values
+    return dataclasses.replace(fs, phase_reference=tuple(float(v) for v in x[1::2]))
 
 
 def _grid(fs: FeatureSet) -> np.ndarray:
@@ -408,8 +490,20 @@ def features_from_spectra(spectra: xr.DataArray, fs: FeatureSet) -> xr.DataArray
 
 
 def expected_features(model: Model, scenario: Scenario, fs: FeatureSet) -> xr.DataArray:
-    """Features expected from a stand test of ``model`` under ``scenario`` (exact spectra)."""
+    """Features expected from a stand test of ``model`` under ``scenario`` (exact spectra, or
+    for the random test the exact FRF)."""
     fm = apply_scenario(fs.instrument(model), scenario)
+    return faulted_features(fm, fs)
+
+
+def faulted_features(fm: FaultedModel, fs: FeatureSet, duration_s: float = math.inf
+                     ) -> xr.DataArray:
+    """:func:`expected_features` of a model with its scenario applied; for the random test
+    with the coordinate ``sd``, the modelled random error of a ``duration_s``-second test."""
+    if fs.test == "random":
+        from .frftest import expected_random_features
+
+        return expected_random_features(fm, fs, duration_s)
     return features_from_spectra(expected_spectra(fm, fs), fs)
 
 
@@ -421,6 +515,10 @@ def features_from_recording(recording: xr.Dataset, fs: FeatureSet, *, nperseg: i
     default ``10 s`` of data), then :func:`features_from_spectra`."""
     from ..identification.spectral import spectral_matrix
 
+    if fs.test == "random":
+        from .frftest import random_features_from_recording
+
+        return random_features_from_recording(recording, fs, nperseg=nperseg)
     rate = float(recording.attrs.get("sampling_rate_hz", fs.sampling_rate_hz))
     n = int(nperseg or round(10.0 * rate))
     check_labels("channel", list(fs.channels), list(recording.data_vars))
@@ -459,6 +557,10 @@ def simulate_faulted_run(fm: FaultedModel, fs: FeatureSet, *, duration_s: float 
     from ..analysis.timeresp import simulate
     from ..identification.spectral import recording_from_arrays
 
+    if fs.test == "random":
+        from .frftest import simulate_random_run
+
+        return simulate_random_run(fm, fs, duration_s=duration_s, seed=seed)
     scenario = fm.scenario
     out_rate = fs.sampling_rate_hz
     rate = out_rate * int(oversample)
@@ -505,12 +607,16 @@ class FeatureAnalysis:
     (use with ``builder=railrig.diagnosis.faults.build_case``)."""
 
     feature_set: FeatureSet
+    duration_s: float = math.inf
 
     def __call__(self, fm: FaultedModel) -> dict[str, float]:
-        spectra = expected_spectra(fm, self.feature_set)
-        feats = features_from_spectra(spectra, self.feature_set)
-        return {str(k): float(v) for k, v in zip(feats["feature"].values, feats.values,
-                                                 strict=True)}
+        feats = faulted_features(fm, self.feature_set, self.duration_s)
+        out = {str(k): float(v) for k, v in zip(feats["feature"].values, feats.values,
+                                                strict=True)}
+        if "sd" in feats.coords:  # the random test's per-case error model
+            out.update({f"sd:{k}": float(v) for k, v in zip(feats["feature"].values,
+                                                             feats["sd"].values, strict=True)})
+        return out
 
 
 def case_seed(scenario: Scenario, seed: int) -> int:
@@ -566,9 +672,23 @@ def select_channels(fs: FeatureSet, *, include: str | None = None,
     if not chans:
         raise ModelError(f"no channel left of {', '.join(fs.channels)} (include {include!r}, "
                          f"exclude {list(exclude)!r})")
+    def blocks(values: tuple[float, ...], per: int) -> tuple[float, ...]:
+        return tuple(v for k, c in enumerate(fs.channels) if keep(c)
+                     for v in values[k * per:(k + 1) * per])
+
+    per = len(fs.drives) * len(fs.bands)
     return dataclasses.replace(
         fs, channels=chans, pairs=tuple(p for p in fs.pairs if keep(p[0]) and keep(p[1])),
-        peaks=tuple(p for p in fs.peaks if keep(p[0])))
+        peaks=tuple(p for p in fs.peaks if keep(p[0])),
+        phase_reference=blocks(fs.phase_reference, per),
+        error_floor=blocks(fs.error_floor, 2 * per))
+
+
+def feature_channel(name: str) -> str:
+    """The acceleration channel a feature is computed from (the output B of a
+    transmissibility ``A>B``, the output of an FRF ``CH/IN``)."""
+    what = name.split(":")[1]
+    return what.split(">")[-1].split("/")[0]
 
 
 def nominal_condition() -> OperatingCondition:
