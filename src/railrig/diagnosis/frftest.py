@@ -211,10 +211,10 @@ def hann_kernel(offset_hz: np.ndarray, nperseg: int, rate_hz: float) -> np.ndarr
     """``|W(f)|² / Σ w_n²`` of the periodic Hann window of ``nperseg`` samples at ``rate_hz``,
     at frequency offsets ``offset_hz`` (Hz): ``W(θ) = ½D(θ) − ¼D(θ − 2π/N) − ¼D(θ + 2π/N)``
     with the Dirichlet kernel ``D(θ) = Σ_{n<N} e^{−iθn} = e^{−iθ(N−1)/2} sin(Nθ/2)/sin(θ/2)``,
-    θ = 2π f/rate.  Its integral over one bin spacing grid sums to 1 per bin
+    θ = 2π f/rate.  Over the bin grid it sums to N at any frequency
     (Σ_k |W(f − kΔf)|² = N Σ w_n², Parseval), and the expectation of a Welch estimate is
-    the true spectrum smoothed by this kernel (P. D. Welch, IEEE Trans. Audio
-    Electroacoustics AU-15, 1967, pp. 70–73)."""
+    the true spectrum smoothed by this kernel normalised to unit area (P. D. Welch, IEEE
+    Trans. Audio Electroacoustics AU-15, 1967, pp. 70–73)."""
     N = int(nperseg)
     theta = 2 * np.pi * np.asarray(offset_hz, float) / rate_hz
 
