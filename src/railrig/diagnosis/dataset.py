@@ -291,7 +291,7 @@ def build_dataset(model: Model, *, candidates: Sequence[str], n_conditions: int 
         damper_tolerance=None if damper_tolerance is None else float(damper_tolerance),
         damper_drift=tuple(float(v) for v in damper_drift), gain_error=float(gain_error),
         excluded_channels=tuple(exclude_channels), model_document=_document(model),
-        notes=_NOTES[features])
+        notes=_NOTES["random" if features == "exact" and fs.test == "random" else features])
     c = [s.condition for s in kept]
     ds = xr.Dataset(
         {"features": (("case", "feature"), X, {"units": "see coordinate 'feature_units'"})},
@@ -321,6 +321,12 @@ def build_dataset(model: Model, *, candidates: Sequence[str], n_conditions: int 
 
 _NOTES = {
     "exact": DataCard.notes,
+    "random": ("Features are the exact FRF band means of the diagnostic random test (the "
+               "model's FRF smoothed by the Welch window kernel) plus a random error of a test "
+               "of duration_s seconds: the coherence model of the multiple-input H1 estimate "
+               "per case, and the error floor measured by the channel check when the feature "
+               "set carries one. Operating-condition groups are kept apart by "
+               "split_by_condition."),
     "recorded": ("Features are computed from a full simulated stand test of duration_s seconds "
                  "per case (drive synthesis, time simulation, anti-alias filter, decimation, "
                  "sensor noise and gain errors, Welch spectra): the processing of diagnosis "
