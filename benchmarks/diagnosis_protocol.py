@@ -93,10 +93,13 @@ def main(d: Path, drive: str) -> None:
     d.mkdir(parents=True, exist_ok=True)
     for model in PAIRS:
         train, *tests = build(model, d, drive)
-        print(f"$ railrig evaluate {train.name} " + " ".join(f"--test {t.name}" for t in tests))
         plot = d / f"{model}{'' if drive == 'track' else '-random'}-reliability.png"
+        # three networks and three calibration folds keep the run within its budget
+        opts = [] if drive == "track" else ["--members", "3", "--folds", "3"]
+        print(f"$ railrig evaluate {train.name} " + " ".join(f"--test {t.name}" for t in tests)
+              + "".join(f" {o}" for o in opts) + f" --plot {plot.name}")
         print(railrig("evaluate", str(train), *[a for t in tests for a in ("--test", str(t))],
-                      "--plot", str(plot)))
+                      *opts, "--plot", str(plot)))
 
 
 if __name__ == "__main__":
