@@ -179,7 +179,7 @@ def test_trained_on_one_seed_family_scored_on_another(coach_random):
                             gain_error=0.03, duration_s=120.0)
     trainers = {"neural": lambda t: D.NeuralDiagnoser(seed=0, n_members=2).fit(t),
                 "fuzzy": lambda t: D.FuzzyDiagnoser(inference="pattern").fit(t, coach)}
-    res = run_protocol(fam_a, {"family-b": fam_b}, coach, trainers=trainers, seed=0)
+    res = run_protocol(fam_a, {"family-b": fam_b}, coach, trainers=trainers, seed=0, n_folds=3)
     by = {s.name: s for s in res.scores}
     for s in by.values():
         assert s.n_single == 3 * (2 + len(cands))
