@@ -10,8 +10,8 @@ its own uncorrelated band-limited noise, FRF features.  The training sets are ex
 plus the coherence error model and the error floor measured by `--check-channels 4` on
 simulated healthy tests; every held-out set is features of full simulated 120-s random tests
 (`--features recorded`), so the diagnosers are scored on recordings they never saw, made with
-other seeds and scatter.  About 220 simulated tests and 1000 exact cases: 10-15 minutes on one
-core.
+other seeds and scatter.  228 simulated tests (about 1.5 s of one core each) and 1120 exact
+cases (about 0.3 s each), then the two evaluations.
 
 ``--drive track``: the track-replay test with band-energy features, every set from simulated
 120-s tests (about 1200 simulated tests: 30-60 minutes on one core).
