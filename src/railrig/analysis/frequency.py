@@ -92,6 +92,18 @@ EIGEN_CONDITION_LIMIT = 1.0e4
 MODAL_COND_LIMIT = EIGEN_CONDITION_LIMIT  # earlier name
 #: Relative change (per output) at probe frequencies above which the modal result is refined.
 REFINE_TOL = 3.0e-10  # a third of the 1e-9 accuracy target (relative to a dense solve)
+#: Factor on the a-priori rounding bound of the modal sum before it is compared with
+#: ``REFINE_TOL`` to decide whether a frequency is probed (see ModalForm.rounding_bound)
+BOUND_SAFETY = 100.0
+#: Spread probes run whatever the bound says
+SAFETY_PROBES = 4
+#: An output whose largest |H| stays below ZERO_OUTPUT of ‖cₒ‖ max ‖x‖ (its row of C times
+#: the largest state response; ~5 000 eps, where the smallest real output of the benchmark
+#: families is 7e-7 and exactly-zero ones 1e-28 refined, ~eps plain) is zero to rounding and
+#: judged on an absolute error of REFINE_TOL · NOISE_FLOOR ≈ 14 eps of ‖cₒ‖ ‖x‖ (the rounding
+#: level of the modal sum)
+ZERO_OUTPUT = 1.0e-12
+NOISE_FLOOR = 1.0e-5
 METHODS = ("auto", "modal", "schur", "banded", "sparse", "direct")
 
 _SCHUR_CHUNK = 48  # frequencies per trsyl call: its cost has an O(n F_chunk²) part
@@ -311,6 +323,88 @@ def eig_left_right(A: np.ndarray):
     return lam, out[0], out[1]
 
 
+#: Probe vectors of the biorthogonality check of the left and right eigenvectors
+_BIORTH_PROBES = 4
+#: Off-diagonal size of ``Uᴴ V`` relative to the diagonal entry of its row, above which (and
+#: above the rounding of the product, see :func:`_left_inverse`) two eigenvectors are treated
+#: as coupled: the rows of ``V⁻¹`` then satisfy ``W V = I`` to this size off the diagonal
+_BIORTH_TOL = 1e-12
+#: Largest share of the states in clusters of coupled left/right vectors handled block by
+#: block; above it ``V⁻¹`` is one inverse
+_CLUSTER_SHARE = 0.25
+
+
+def _left_inverse(VL: np.ndarray, VR: np.ndarray):
+    """The rows of ``V⁻¹`` from the unit left vectors ``U`` (columns of ``VL``) and right
+    vectors ``V`` (columns of ``VR``) of one eigendecomposition.
+
+    For distinct eigenvalues ``Uᴴ V`` is diagonal, and the rows of ``V⁻¹`` are ``uₖᴴ/(uₖᴴ
+    vₖ)`` (Golub & Van Loan, Matrix Computations, 4th ed., §7.2).  Inside the eigenspace of a
+    repeated (or numerically repeated) eigenvalue — identical coaches of a train, symmetric
+    halves of a vehicle — LAPACK's left and right vectors are not biorthogonal.  Where ``Uᴴ V``
+    is block diagonal with blocks ``G_JJ`` on clusters ``J`` of indices, ``V⁻¹ = G⁻¹ Uᴴ`` has
+    the rows ``G_JJ⁻¹ U_Jᴴ`` on each cluster.
+
+    The off-diagonal part of ``Uᴴ V`` is not formed (a complex n × n product, about a fifth
+    of the eigendecomposition at 1 000 states): its row norms are estimated by
+    ``_BIORTH_PROBES`` complex Gaussian probes, ``y = Uᴴ (V z) − diag(Uᴴ V) z`` (``E|yᵢ|² =
+    Σⱼ≠ᵢ |gᵢⱼ|²``, so a row whose largest off-diagonal entry exceeds ten times the tolerance
+    escapes all four probes with probability below 1e-8), and only the flagged rows are formed
+    exactly.
+
+    Returns ``(dots, clusters, None)`` with ``dots = diag(Uᴴ V)`` and ``clusters`` a list of
+    ``(J, G_JJ⁻¹)``; ``(dots, [], V⁻¹)`` when the clusters are too large (one inverse); or
+    ``None`` when ``V`` is singular."""
+    n = VR.shape[0]
+    dots = np.einsum("ij,ij->j", VL.conj(), VR)                            # uₖᴴ vₖ
+    Z = _probe_vectors(n)
+    Y = VL.conj().T @ (VR @ Z) - dots[:, None] * Z
+    # the rounding of a computed dot product of two unit vectors is below n·eps (Higham,
+    # Accuracy and Stability of Numerical Algorithms, 2nd ed., 2002, §3.1): couplings under it
+    # cannot be resolved and are not chased
+    limit = _BIORTH_TOL * np.abs(dots) + n * np.finfo(float).eps
+    flagged = np.flatnonzero(~(np.abs(Y).max(axis=1) <= limit))
+    if not len(flagged):
+        return dots, [], None
+    if len(flagged) <= _CLUSTER_SHARE * n:
+        G = VL[:, flagged].conj().T @ VR                                    # exact rows
+        G[np.arange(len(flagged)), flagged] = 0.0
+        rows, cols = np.nonzero(~(np.abs(G) <= limit[flagged, None]))
+        import scipy.sparse as sp
+        from scipy.sparse.csgraph import connected_components
+
+        graph = sp.coo_matrix((np.ones(len(rows)), (flagged[rows], cols)), shape=(n, n))
+        _, label = connected_components(graph, directed=False)
+        members = np.unique(np.concatenate([flagged[rows], cols]))
+        groups = [np.flatnonzero(label == c) for c in np.unique(label[members])]
+        if sum(len(J) for J in groups) <= _CLUSTER_SHARE * n:
+            clusters = []
+            for J in groups:
+                # rows of J outside ``flagged`` passed the probe: their couplings outside J
+                # are below the tolerance, so G restricted to J is the whole coupling
+                GJ = VL[:, J].conj().T @ VR[:, J]
+                try:
+                    clusters.append((J, np.linalg.inv(GJ)))
+                except np.linalg.LinAlgError:
+                    return None
+            return dots, clusters, None
+    try:
+        return dots, [], np.linalg.inv(VR)
+    except np.linalg.LinAlgError:
+        return None
+
+
+@functools.lru_cache(maxsize=8)
+def _probe_vectors(n: int) -> np.ndarray:
+    """``_BIORTH_PROBES`` fixed complex Gaussian vectors of length n (seeded: reproducible)."""
+    rng = np.random.default_rng(20261217)
+    Z = rng.standard_normal((n, _BIORTH_PROBES)) + 1j * rng.standard_normal(
+        (n, _BIORTH_PROBES))
+    Z /= np.sqrt(2.0)
+    Z.setflags(write=False)
+    return Z
+
+
 class ModalForm:
     """``A = S diag(T11, V Λ V⁻¹) S⁻¹``: eigenvalues with ill-conditioned eigenvectors
     (condition ``κ_k = ‖w_k‖‖v_k‖ > EIGEN_CONDITION_LIMIT``: rigid-body Jordan pairs, nearly
@@ -338,35 +432,32 @@ class ModalForm:
         lam, VL, VR = eig_left_right(A)
         if lam is None:
             return
-        # Uᴴ V is diagonal for distinct eigenvalues; inside the eigenspace of a repeated (or
-        # numerically repeated) eigenvalue — identical coaches of a train, symmetric halves
-        # of a vehicle — LAPACK's left and right vectors are not biorthogonal, and the scaled
-        # left vectors are not V⁻¹.  One complex GEMM (~5 % of geev) checks it; where it
-        # fails, V⁻¹ is formed by an inverse.
-        G = VL.conj().T @ VR
-        dots = np.diag(G).copy()                                          # uₖᴴ vₖ
-        off = np.abs(G - np.diag(dots))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            biorthogonal = bool(np.all(off.max(axis=1, initial=0.0)
-                                       <= 1e-10 * np.abs(dots)))
-        if biorthogonal:
-            WT = VL.conj().T / dots[:, None]                              # V⁻¹
+        self._VL, self._VR = VL, VR
+        inverse = _left_inverse(VL, VR)
+        if inverse is None:
+            return
+        dots, clusters, WT = inverse
+        self._dots, self._clusters = dots, clusters
+        if WT is None:
+            # κₖ = ‖wₖ‖ ‖vₖ‖ with unit uₖ, vₖ: 1/|uₖᴴ vₖ| outside the clusters
+            with np.errstate(divide="ignore", over="ignore"):
+                kappa = 1.0 / np.abs(dots)
+            for J, Ginv in clusters:
+                kappa[J] = np.linalg.norm(Ginv @ VL[:, J].conj().T, axis=1)
         else:
-            try:
-                WT = np.linalg.inv(VR)
-            except np.linalg.LinAlgError:
-                return
-        with np.errstate(over="ignore", invalid="ignore"):
-            # the Jordan pair of a free rigid-body mode has κ → ∞ (overflow to inf): it is
-            # split off below like any κ > limit, so the overflow is expected, not a fault
-            kappa = np.linalg.norm(WT, axis=1) * np.linalg.norm(VR, axis=0)
+            self._Wx = WT
+            with np.errstate(over="ignore", invalid="ignore"):
+                # the Jordan pair of a free rigid-body mode has κ → ∞ (overflow to inf): it
+                # is split off below like any κ > limit, so the overflow is expected
+                kappa = np.linalg.norm(WT, axis=1) * np.linalg.norm(VR, axis=0)
         bad = ~(kappa <= limit)
         q = int(bad.sum())
         self.q = q
         self.kappa = kappa
         if q == 0:
-            self.lam, self.CV, self.WB = lam, _rc(sys_.C, VR), _cr(WT, sys_.B)
-            self.Vx, self.Wx = VR, WT
+            self.lam, self.CV, self.WB = lam, _rc(sys_.C, VR), self._left_times(sys_.B)
+            self.Vx = VR
+            self.kappa_modes = kappa
             self.ok = True
             return
         if q > max_block or q == len(lam):
@@ -410,13 +501,36 @@ class ModalForm:
         if not np.all(np.isfinite(k2)) or np.max(k2, initial=0.0) > limit:
             return
         self.lam, self.CV, self.WB = lam2, _rc(Cd, V2), _cr(W2, ZB[q:])
+        self.kappa_modes = k2
         self.T11, self.Br, self.Cr = T11, Br, Cr
         # the same maps in state coordinates, for residual refinement
         self.Vx = _rc(P, V2)
-        self.Wx = _cr(W2, Zs[:, q:].T)
+        self._Wx = _cr(W2, Zs[:, q:].T)
         self.Sr = Zs[:, :q]
         self.Sinv_r = Zs[:, :q].T - X @ Zs[:, q:].T
         self.ok = True
+
+    @property
+    def Wx(self) -> np.ndarray:
+        """The rows of ``V⁻¹`` of the diagonal part in the coordinates of the system
+        (formed when first asked for: the modal sum itself needs only ``V⁻¹ B``)."""
+        if not hasattr(self, "_Wx"):
+            WT = self._VL.conj().T / self._dots[:, None]
+            for J, Ginv in self._clusters:
+                WT[J] = Ginv @ self._VL[:, J].conj().T
+            self._Wx = WT
+        return self._Wx
+
+    def _left_times(self, R: np.ndarray) -> np.ndarray:
+        """``V⁻¹ R`` for a real R (n, k) of the undivided diagonal form, without forming
+        ``V⁻¹`` (``Uᴴ R`` scaled by the rows, then the clusters)."""
+        if hasattr(self, "_Wx"):
+            return _cr(self._Wx, R)
+        UR = (R.T @ self._VL).conj().T                                   # Uᴴ R, (n, k)
+        out = UR / self._dots[:, None]
+        for J, Ginv in self._clusters:
+            out[J] = Ginv @ UR[J]
+        return out
 
     #: split-off blocks up to this order are folded into the GEMM of the modal sum as q²
     #: extra rank-one terms (cheaper than a separate pass while q² ≪ 2r)
@@ -549,56 +663,126 @@ class ModalForm:
         return out
 
 
-    def _apply_inverse(self, s: np.ndarray, R: np.ndarray) -> np.ndarray:
-        """(sI − A)⁻¹ R for R (n, f, m) at the f frequencies s → (n, f, m); every product is
-        one GEMM over all frequencies and columns (batched small products are slow)."""
-        n, f, m = R.shape
-        R2 = R.reshape(n, f * m)
-        g = 1.0 / (s[:, None] - self.lam[None, :])                     # (f, r)
-        WR = (_cr(self.Wx, R2) if not np.iscomplexobj(R2) else self.Wx @ R2).reshape(
-            -1, f, m) * g.T[:, :, None]
-        out = (self.Vx @ WR.reshape(-1, f * m)).reshape(n, f, m)
-        if self.q:
-            q = self.q
-            Mq = s[:, None, None] * np.eye(q)[None] - self.T11[None]  # (f, q, q)
-            SR = (self.Sinv_r @ R2).reshape(q, f, m).transpose(1, 0, 2)
-            Y = np.linalg.solve(Mq, SR).transpose(1, 0, 2).reshape(q, f * m)
-            out += (self.Sr @ Y).reshape(n, f, m)
-        return out
+    def _state_matrix(self):
+        """``A`` for products with vectors: scipy.sparse CSR when at most a quarter of its
+        entries are non-zero (mechanical state matrices: 3–10 % on the benchmark families)."""
+        if not hasattr(self, "_A_op"):
+            A = self.A
+            if np.count_nonzero(A) <= 0.25 * A.size:
+                import scipy.sparse as sp
 
-    def evaluate_refined(self, s: np.ndarray, B: np.ndarray | None = None) -> np.ndarray:
-        """(F, p, m) with one step of residual refinement in the original coordinates:
+                A = sp.csr_matrix(A)
+            self._A_op = A
+        return self._A_op
+
+    def evaluate_refined(self, s: np.ndarray, W: np.ndarray | None = None) -> np.ndarray:
+        """(F, p, k) with one step of residual refinement in the original coordinates:
         ``X₁ = X₀ + (sI − A)⁻¹ (B − (sI − A) X₀)`` (Golub & Van Loan §3.5.3); the residual
         uses A itself, which removes the error of the eigenvector factors to first order.
-        ``B`` (n, k) replaces the input matrix (combinations of its columns)."""
-        B = self.B if B is None else B
-        n, m = B.shape
-        p = self.C.shape[0]
-        out = np.empty((len(s), p, m), dtype=complex)
-        chunk = max(1, _CHUNK_ELEMENTS // max(1, n * m * 2))
+        ``W`` (m, k) combines the input columns (``B W`` instead of ``B``; all columns when
+        ``None``).
+
+        ``X₀ = V diag(1/(s − λ)) (V⁻¹ B W)`` reuses ``V⁻¹ B`` of the modal sum, and the
+        correction is taken straight to the outputs, ``C (sI − A)⁻¹ R = (C V) diag(1/(s − λ))
+        (V⁻¹ R)`` (plus the split-off block in both): two n × n products per frequency and
+        column, and a sparse product with A for the residual."""
+        WB = self.WB if W is None else self.WB @ W                       # (r, k)
+        Bw = self.B if W is None else self.B @ W                         # (n, k)
+        n, k = Bw.shape
+        p, r, q = self.C.shape[0], len(self.lam), self.q
+        if q:
+            Br = self.Br if W is None else self.Br @ W                   # (q, k)
+        A = self._state_matrix()
+        out = np.empty((len(s), p, k), dtype=complex)
+        chunk = max(1, _CHUNK_ELEMENTS // max(1, n * k * 2))
         with np.errstate(divide="ignore", invalid="ignore"):
             for a in range(0, len(s), chunk):
                 sc = s[a:a + chunk]
                 f = len(sc)
-                Bb = np.broadcast_to(B[:, None, :], (n, f, m))
-                X0 = self._apply_inverse(sc, Bb)
-                R = (Bb - sc[None, :, None] * X0
-                     + _rc(self.A, X0.reshape(n, f * m)).reshape(n, f, m))
-                X = X0 + self._apply_inverse(sc, R)
-                out[a:a + f] = _rc(self.C, X.reshape(n, f * m)).reshape(p, f, m).transpose(
-                    1, 0, 2)
+                g = (1.0 / (sc[:, None] - self.lam[None, :])).T[:, :, None]   # (r, f, 1)
+                Y0 = (g * WB[:, None, :]).reshape(r, f * k)
+                X0 = self.Vx @ Y0                                             # (n, f·k)
+                H0 = self.CV @ Y0                                             # (p, f·k)
+                if q:
+                    Mq = sc[:, None, None] * np.eye(q)[None] - self.T11[None]  # (f, q, q)
+                    Z0 = np.linalg.solve(Mq, np.broadcast_to(Br, (f, q, k)))
+                    Z0 = Z0.transpose(1, 0, 2).reshape(q, f * k)
+                    X0 += self.Sr @ Z0
+                    H0 += self.Cr @ Z0
+                R = (np.broadcast_to(Bw[:, None, :], (n, f, k)).reshape(n, f * k)
+                     - np.repeat(sc, k)[None, :] * X0 + A @ X0)
+                dH = self.CV @ ((self.Wx @ R).reshape(r, f, k) * g).reshape(r, f * k)
+                if q:
+                    SR = (self.Sinv_r @ R).reshape(q, f, k).transpose(1, 0, 2)
+                    Y = np.linalg.solve(Mq, SR).transpose(1, 0, 2).reshape(q, f * k)
+                    dH += self.Cr @ Y
+                out[a:a + f] = (H0 + dH).reshape(p, f, k).transpose(1, 0, 2)
         return out
+
+    def _mode_errors(self) -> np.ndarray:
+        """First-order bound of the error of every computed eigenvalue of the diagonal part,
+        ``|δλₖ| ≤ κₖ ‖rₖ‖`` (Golub & Van Loan, Matrix Computations, 4th ed., §7.2.2), with
+        the residual ``rₖ = A vₖ − λₖ vₖ`` of a backward-stable eigensolver at its rounding
+        level ``eps ‖|A| |vₖ|‖`` (one product of |A| with |V|, sparse when A is)."""
+        if not hasattr(self, "_dlam"):
+            A = abs(self._state_matrix())
+            rho = np.linalg.norm(A @ np.abs(self.Vx), axis=0)
+            self._dlam = np.finfo(float).eps * rho * self.kappa_modes
+        return self._dlam
+
+    def _scales(self, s: np.ndarray, h: np.ndarray, W: np.ndarray | None = None):
+        """The output scales the probes and the a-priori bound are relative to, (p,): the
+        largest |H| of each output over ``h`` (f, p, k).  An output that is zero to rounding —
+        its largest |H| below ``ZERO_OUTPUT ‖cₒ‖ max ‖x‖``, with ``‖x(s)‖ ≤ Σₖ |wₖ B W| /
+        |s − λₖ|`` (unit vₖ) over the frequencies ``s`` — is judged on the absolute size
+        ``NOISE_FLOOR ‖cₒ‖ max ‖x‖`` instead: e.g. a lateral output of a symmetric train
+        under vertical forces is exactly zero in a dense solve, 1e-28 of ‖cₒ‖‖x‖ after
+        refinement and ~eps of it in a plain modal sum; relative to itself that rounding noise
+        would be an error of order one at every probe."""
+        WB = self.WB if W is None else self.WB @ W
+        with np.errstate(divide="ignore"):
+            g = 1.0 / np.abs(s[:, None] - self.lam[None, :])
+        xmax = float(np.max(g @ np.abs(WB), initial=0.0))
+        if self.q:
+            xmax = max(xmax, float(np.abs(self.Br).max(initial=0.0)) * float(np.max(
+                1.0 / np.abs(s[:, None] - np.linalg.eigvals(self.T11)[None, :]),
+                initial=0.0)))
+        size = np.linalg.norm(self.C, axis=1) * xmax
+        scale = np.abs(h).max(axis=(0, 2))
+        zero = scale <= ZERO_OUTPUT * size
+        scale[zero] = np.maximum(scale[zero], NOISE_FLOOR * size[zero])
+        scale[~(scale > 0)] = 1.0
+        return scale
+
+    def rounding_bound(self, s: np.ndarray, scale: np.ndarray) -> np.ndarray:
+        """A-priori bound of the rounding error of the plain modal sum at ``s`` (f,), the
+        largest over outputs relative to ``scale`` (p,): the eigenvalue errors
+        ``|δλₖ|`` (:meth:`_mode_errors`) change the term ``Kₖ/(s − λₖ)`` by ``Kₖ δλₖ/(s −
+        λₖ)²`` to first order, so ``|ΔHₒ(s)| ≲ Σₖ |δλₖ| |cₒ vₖ| maxᵢ |wₖ bᵢ| / |s − λₖ|²``.
+        It grows like 1/|s − λ|² next to a lightly damped pole — the place where the modal sum
+        loses digits (the residue errors and the cancellation among terms, O(eps) per term
+        away from the poles, were below it by three orders and more on every benchmark family)."""
+        if not len(s):
+            return np.zeros(0)
+        K = np.abs(self.CV).T * np.abs(self.WB).max(axis=1)[:, None]      # (r, p)
+        with np.errstate(divide="ignore"):
+            g = 1.0 / np.abs(s[:, None] - self.lam[None, :]) ** 2
+        b = (g @ (self._mode_errors()[:, None] * K)) / scale[None, :]
+        return b.max(axis=1, initial=0.0)
 
     def evaluate_auto(self, s: np.ndarray) -> tuple[np.ndarray, bool]:
         """The plain modal sum, checked by residual refinement at probe frequencies and
         refined where a probe changes by more than ``REFINE_TOL`` of an output's largest |H|.
 
-        Probes: 16 spread over the grid, plus the grid point nearest to every pole.  The
-        modal sum is least accurate next to a lightly damped pole (its rounding grows like
-        1/|s − λ|: 6e-10 at 1 mHz from the coach's undamped 1.05 Hz longitudinal mode,
-        ζ = 5e-5); a failing pole probe refines the grid points within the radius where that
-        growth stays above the tolerance (1.5 times it, for safety), a failing spread probe the
-        whole grid.
+        Candidate probes: 16 spread over the grid, plus the grid point nearest to every
+        lightly damped pole in the band.  The modal sum is least accurate next to a lightly
+        damped pole (its rounding grows like 1/|s − λ|²: 6e-10 at 1 mHz from the coach's
+        undamped 1.05 Hz longitudinal mode, ζ = 5e-5).  A candidate is probed only where the
+        a-priori bound (:meth:`rounding_bound`) times ``BOUND_SAFETY`` exceeds the tolerance;
+        ``SAFETY_PROBES`` of the spread points are always probed (they check what the bound
+        does not model).  A failing pole probe refines the grid points within the radius where
+        the 1/|s − λ| growth stays above the tolerance (1.5 times it, for safety), a failing
+        spread probe the whole grid.
 
         With more than two inputs the probes refine two fixed pseudo-random combinations of
         the input columns, each column first scaled by its largest |H| so that inputs of
@@ -617,23 +801,35 @@ class ModalForm:
                   & (mag <= 2.0 * ss.max(initial=0.0))]
         near = (np.argmin(np.abs(s[None, :] - lam[:, None]), axis=1) if len(lam)
                 else np.zeros(0, dtype=int))
-        probe = np.unique(np.concatenate([spread, near]))
+        candidates = np.unique(np.concatenate([spread, near]))
+        scale = self._scales(s[candidates], h)
+        bound = dict(zip(candidates.tolist(), (BOUND_SAFETY * self.rounding_bound(
+            s[candidates], scale)).tolist(), strict=True))
+        always = spread[np.unique(np.linspace(0, len(spread) - 1, min(len(spread),
+                                                                      SAFETY_PROBES)).astype(int))]
+        probe = np.unique(np.concatenate(
+            [always, [k for k in candidates.tolist() if bound[k] > REFINE_TOL]])).astype(int)
+        self.probes = probe        # the probed grid indices of the last call (for inspection)
         h0 = h[probe]                                                   # (f, p, m)
         # scales from the probes (the pole probes sit on the resonance peaks; a pass over
         # the whole result measured ~1 ms a pass on the coach)
+        w = None
         if m > 2:
             col = np.abs(h0).max(axis=(0, 1))
             col[~(col > 0)] = 1.0
             w = np.random.default_rng(20261212).standard_normal((m, 2)) / col[:, None]
-            hp = self.evaluate_refined(s[probe], self.B @ w)
+            hp = self.evaluate_refined(s[probe], w)
             h0 = h0 @ w
         else:
             hp = self.evaluate_refined(s[probe])
-        scale = np.abs(hp).max(axis=(0, 2), keepdims=True)
         if not np.all(np.isfinite(hp)):
             return self.evaluate_refined(s), True
-        scale[~(scale > 0)] = 1.0
+        # each output relative to its largest |H| over the whole grid (the plain sum; the
+        # probes alone can miss the resonance peaks) and at the probes
+        whole = h if w is None else h @ w
+        scale = self._scales(s[probe], np.concatenate([whole, hp]), w)[None, :, None]
         err = np.max(np.abs(hp - h0) / scale, axis=(1, 2))             # per probe
+        self.probe_errors = err
         failing = probe[err > REFINE_TOL]
         if not len(failing):
             return h, False
@@ -643,7 +839,7 @@ class ModalForm:
         err_at = dict(zip(probe.tolist(), err.tolist(), strict=True))
         local = np.zeros(F, dtype=bool)
         for k, lk in zip(near.tolist(), lam, strict=True):
-            if err_at[k] > REFINE_TOL:
+            if err_at.get(k, 0.0) > REFINE_TOL:
                 radius = 1.5 * abs(s[k] - lk) * err_at[k] / REFINE_TOL
                 local |= np.abs(s - lk) <= radius
         idx = np.flatnonzero(local)
