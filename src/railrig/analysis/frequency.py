@@ -859,11 +859,15 @@ def _h_modal(sys_: StateSpace, s: np.ndarray, form: ModalForm | None = None) -> 
 # ----------------------------------------------------------------------------- route choice
 #: Cost constants of the route model, in real floating-point operations at the speed of a
 #: matrix product (GEMM) on this machine (measured with OMP_NUM_THREADS=1 on the 360- and
-#: 1 080-state random-coupled models and the 1 000-state chain of benchmarks/models.py:
-#: geev with both eigenvector sets 130–150 n³; the Schur route 230–500 n² per frequency and
-#: solved column; a banded LU step ~40 per band entry including the Python loop).  They decide
-#: between routes whose costs differ by orders of magnitude, so a factor of 2 does not matter.
-EIG_FLOPS = 140.0
+#: 1 080-state random-coupled models and the 1 000-state chain of benchmarks/models.py: the
+#: Schur route 230–500 n² per frequency and solved column; a banded LU step ~40 per band
+#: entry including the Python loop).  geev with both eigenvector sets: 0.78 s at 1 080 states
+#: on the idle machine against a best-of-5 GEMM rate of 42 GFlop/s, i.e. 26 n³ (the earlier
+#: 140 n³ was timed on a loaded machine against the unloaded GEMM rate, and made the modal
+#: route look 5× dearer than it is).  The per-frequency routes are timed when they come close
+#: (:func:`route_costs`), so these constants only need to separate routes whose costs differ
+#: by orders of magnitude.
+EIG_FLOPS = 30.0
 SCHUR_FLOPS = 200.0
 SCHUR_STEP_FLOPS = 400.0
 BAND_STEP_FLOPS = 40.0
@@ -941,20 +945,26 @@ class RouteChoice:
 
 
 def route_costs(sys_: StateSpace, n_frequencies: int, *,
-                trial: bool = True) -> RouteChoice:
+                trial: bool = True, s: np.ndarray | None = None) -> RouteChoice:
     """Estimate the cost of each route for ``n_frequencies`` frequencies and pick the cheapest.
 
     Model (operations at GEMM speed, divided by :func:`gemm_rate`; n states, p outputs, m
     inputs, F frequencies, r ≤ n modes)::
 
         modal   EIG_FLOPS n³ + 8 p m n F (one real GEMM over conjugate pairs)
-                + 64 n² min(m, 2) min(F, 16 + n/2)   (residual refinement at the probes)
+                + 16 n² min(m, 2) min(F, 20 + n/8)   (residual refinement at the probes:
+                two complex n × n products per probe and column)
         schur   SCHUR_FLOPS n³ + SCHUR_STEP_FLOPS n² min(p, m) F
         banded  F (BAND_STEP_FLOPS n (2 k_l + k_u + 1)(k_l + 1 + min(p, m))) + overhead,
                 only when the half-bandwidth after RCM is ≤ BAND_MAX
-        sparse  F (SPARSE_STEP_FLOPS · envelope) + overhead; when that bound is within 3× of
-                the best other route, one trial SuperLU factorisation at a mid frequency is
-                timed and its time × F replaces the bound
+        sparse  F (SPARSE_STEP_FLOPS · envelope) + overhead
+
+    When the estimate of a per-frequency route (banded, sparse) is within 3× of the best
+    dense route, the route itself is timed at ``TRIAL_FREQUENCIES`` frequencies of the grid
+    ``s`` (lowest, middle, highest; a typical ``s`` when no grid is given) — factorisation,
+    solve for the right-hand sides and the output product, as it runs — and its one-off set-up
+    + F × the cost per frequency replaces the estimate (the operation counts ignore pivoting,
+    cache and loop costs: on a 1 020-state train they were 2–10× below the measured times).
 
     Accuracy conditions are checked when a route runs: the modal route falls back to the
     Schur route when its eigenvectors cannot be split into a well-conditioned diagonal part
@@ -965,7 +975,7 @@ def route_costs(sys_: StateSpace, n_frequencies: int, *,
     rate = gemm_rate()
     k = min(p, m)
     est = {"modal": (EIG_FLOPS * n ** 3 + 8.0 * p * m * n * F
-                     + 64.0 * n * n * min(m, 2) * min(F, 16 + n // 2)) / rate + 1e-3,
+                     + 16.0 * n * n * min(m, 2) * min(F, 20 + n // 8)) / rate + 1e-3,
            "schur": (SCHUR_FLOPS * n ** 3 + SCHUR_STEP_FLOPS * n * n * k * F) / rate + 1e-3,
            "banded": np.inf, "sparse": np.inf}
     notes = []
@@ -978,11 +988,17 @@ def route_costs(sys_: StateSpace, n_frequencies: int, *,
         else:
             notes.append(f"half-bandwidth after RCM {max(kl, ku)} > {BAND_MAX}")
         est["sparse"] = F * (SPARSE_STEP_FLOPS * 8.0 * st.envelope / rate + SPLU_OVERHEAD_S)
-        best_other = min(v for key, v in est.items() if key != "sparse")
-        if trial and np.isfinite(est["sparse"]) and est["sparse"] < 3.0 * best_other \
-                and est["banded"] == np.inf:
-            est["sparse"] = F * _trial_splu(sys_.A)
-            notes.append("sparse LU cost from a trial factorisation")
+        best_dense = min(est["modal"], est["schur"])
+        if trial and F > TRIAL_FREQUENCIES:
+            s_trial = _trial_frequencies(sys_, s)
+            timed = []
+            for key, run in (("banded", lambda: _banded_step(sys_, st)),
+                             ("sparse", lambda: _superlu_step(sys_))):
+                if np.isfinite(est[key]) and est[key] < 3.0 * best_dense:
+                    est[key] = _time_per_frequency(run, s_trial, F, 3.0 * best_dense)
+                    timed.append(key)
+            if timed:
+                notes.append(f"{' and '.join(timed)} timed at {len(s_trial)} frequencies")
     else:
         notes.append("fewer than 16 states: dense routes")
     from .largescale import dense_bytes, memory_limit
@@ -1004,33 +1020,84 @@ def route_costs(sys_: StateSpace, n_frequencies: int, *,
     return RouteChoice(method, why, est)
 
 
-def _trial_splu(A: np.ndarray) -> float:
-    """Seconds of one SuperLU factorisation and solve of ``sI − A`` at a typical ``s``."""
+#: Frequencies at which a per-frequency route is timed by the automatic choice
+TRIAL_FREQUENCIES = 3
+#: Timings of a trial (the shortest counts)
+TRIAL_REPEATS = 3
+
+
+def _trial_frequencies(sys_: StateSpace, s: np.ndarray | None) -> np.ndarray:
+    """The lowest, middle and highest of the grid ``s`` (by modulus), or a typical ``s``
+    (``j √max|A|``) repeated when there is no grid."""
+    if s is not None and len(s):
+        order = np.argsort(np.abs(s), kind="stable")
+        pick = order[np.unique(np.linspace(0, len(s) - 1, TRIAL_FREQUENCIES).astype(int))]
+        return np.asarray(s, dtype=complex)[pick]
+    s0 = 1j * max(float(np.abs(sys_.A).max(initial=0.0)), 1.0) ** 0.5
+    return np.full(TRIAL_FREQUENCIES, s0)
+
+
+def _time_per_frequency(setup, s: np.ndarray, n_frequencies: int,
+                        give_up: float = np.inf) -> float:
+    """Estimated seconds of a per-frequency route over ``n_frequencies`` frequencies:
+    ``setup()`` (timed once) returns the step ``s ↦ H(s)``, which is timed at each trial
+    frequency ``s`` ``TRIAL_REPEATS`` times after one untimed call (the first call loads the
+    LAPACK/SuperLU wrappers); the shortest time of each frequency counts (on a shared machine
+    a run is only ever slowed down by the others) and their mean is the cost per frequency.
+    ``inf`` if the route does not apply or fails.  When the first call alone, times
+    ``n_frequencies``, already exceeds ``give_up`` (s) the route cannot win and that product
+    is returned without further timing."""
     import time
 
-    import scipy.sparse as sp
-    import scipy.sparse.linalg as spl
-
-    As = sp.csc_matrix(A)
-    s0 = 1j * max(float(abs(As).max()), 1.0) ** 0.5
-    M = (s0 * sp.identity(As.shape[0], format="csc", dtype=complex) - As).tocsc()
-    t0 = time.perf_counter()
-    spl.splu(M, permc_spec="MMD_AT_PLUS_A")
-    return time.perf_counter() - t0
+    try:
+        t0 = time.perf_counter()
+        step = setup()
+        fixed = time.perf_counter() - t0
+        if step is None:
+            return np.inf
+        t0 = time.perf_counter()
+        step(s[0])
+        first = time.perf_counter() - t0
+        if fixed + n_frequencies * first > give_up:
+            return fixed + n_frequencies * first
+        per = []
+        for sk in s:
+            best = np.inf
+            for _ in range(TRIAL_REPEATS):
+                t0 = time.perf_counter()
+                step(sk)
+                best = min(best, time.perf_counter() - t0)
+            per.append(best)
+    except (AnalysisError, RuntimeError, np.linalg.LinAlgError):
+        return np.inf
+    return fixed + n_frequencies * float(np.mean(per))
 
 
 BAND_MAX = 64  #: banded LAPACK route when the reordered A has at most this half-bandwidth
 
 
-def _h_banded(sys_: StateSpace, s: np.ndarray) -> np.ndarray | None:
+def _h_banded(sys_: StateSpace, s: np.ndarray,
+              st: Structure | None = None) -> np.ndarray | None:
     """(F, p, m) by a banded LU (LAPACK gbsv) of ``sI − A`` per frequency after one reverse
     Cuthill–McKee reordering of A; ``None`` when the reordered bandwidth exceeds ``BAND_MAX``.
 
     Mechanical chains and stands give state matrices of small bandwidth once the position and
     velocity of each DOF are numbered together; the cost per frequency is then O(n·b²)."""
+    step = _banded_step(sys_, st)
+    if step is None:
+        return None
+    out = np.empty((len(s), len(sys_.outputs), len(sys_.inputs)), dtype=complex)
+    for k, sk in enumerate(s):
+        out[k] = step(sk)
+    return out
+
+
+def _banded_step(sys_: StateSpace, st: Structure | None = None):
+    """The per-frequency step of :func:`_h_banded`, ``s ↦ H(s)`` (p, m), after the one-off
+    reordering and band storage; ``None`` when the half-bandwidth exceeds ``BAND_MAX``."""
     import scipy.sparse as sp
 
-    st = structure(sys_.A)
+    st = structure(sys_.A) if st is None else st
     if max(st.lower, st.upper) > BAND_MAX:
         return None
     perm = st.perm
@@ -1053,22 +1120,32 @@ def _h_banded(sys_: StateSpace, s: np.ndarray) -> np.ndarray | None:
     ab0 = np.zeros((2 * lower + upper + 1, n), dtype=complex)
     ab0[lower + upper + rows - cols, cols] = -Ap.data
     (gbsv,) = sla.get_lapack_funcs(("gbsv",), (ab0, rhs))
-    out = np.empty((len(s), p, m), dtype=complex)
     Cp, Bp = sys_.C[:, perm], sys_.B[perm]
     ab = np.empty_like(ab0)
-    for k, sk in enumerate(s):
+
+    def step(sk):
         ab[...] = ab0
         ab[lower + upper] += sk
         _, _, x, info = gbsv(lower, upper, ab, rhs, overwrite_ab=True, overwrite_b=False)
         if info != 0:
             raise AnalysisError(f"system '{sys_.name}': sI − A is singular at s = {sk}")
-        out[k] = (x.T @ Bp) if transposed else (Cp @ x)
-    return out
+        return (x.T @ Bp) if transposed else (Cp @ x)
+
+    return step
 
 
 def _h_superlu(sys_: StateSpace, s: np.ndarray) -> np.ndarray:
     """(F, p, m): one sparse LU (SuperLU, partial pivoting) of ``sI − A`` per frequency,
     solved for the fewer of B's columns or C's rows (transposed solve)."""
+    step = _superlu_step(sys_)
+    out = np.empty((len(s), len(sys_.outputs), len(sys_.inputs)), dtype=complex)
+    for k, sk in enumerate(s):
+        out[k] = step(sk)
+    return out
+
+
+def _superlu_step(sys_: StateSpace):
+    """The per-frequency step of :func:`_h_superlu`, ``s ↦ H(s)`` (p, m)."""
     import scipy.sparse as sp
     import scipy.sparse.linalg as spl
 
@@ -1076,16 +1153,16 @@ def _h_superlu(sys_: StateSpace, s: np.ndarray) -> np.ndarray:
     n = A.shape[0]
     eye = sp.identity(n, format="csc", dtype=complex)
     p, m = sys_.C.shape[0], sys_.B.shape[1]
-    out = np.empty((len(s), p, m), dtype=complex)
     Bc = sys_.B.astype(complex)
     Ct = sys_.C.T.astype(complex)
-    for k, sk in enumerate(s):
+
+    def step(sk):
         lu = spl.splu((sk * eye - A).tocsc(), permc_spec="MMD_AT_PLUS_A")
         if m <= p:
-            out[k] = sys_.C @ lu.solve(Bc)
-        else:
-            out[k] = lu.solve(Ct, trans="T").T @ sys_.B
-    return out
+            return sys_.C @ lu.solve(Bc)
+        return lu.solve(Ct, trans="T").T @ sys_.B
+
+    return step
 
 
 def _h_schur(sys_: StateSpace, s: np.ndarray) -> np.ndarray:
@@ -1159,7 +1236,7 @@ def _evaluate(sys_: StateSpace, s: np.ndarray, method: str) -> tuple[np.ndarray,
         used = "direct"
         info["route_reason"] = "no states or no channels: H = D + s D1"
     elif method == "auto":
-        choice = route_costs(sys_, len(s))
+        choice = route_costs(sys_, len(s), s=s)
         info["route_reason"] = choice.reason
         info["route_estimates"] = choice.describe()
         if choice.method in ("modal", "schur"):
