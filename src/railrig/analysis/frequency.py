@@ -100,15 +100,17 @@ SAFETY_PROBES = 4
 #: An output whose largest |H| stays below ZERO_OUTPUT of ‖cₒ‖ max ‖x‖ (its row of C times
 #: the largest state response; ~5 000 eps, where the smallest real output of the benchmark
 #: families is 7e-7 and exactly-zero ones 1e-28 refined, ~eps plain) is zero to rounding and
-#: judged on an absolute error of REFINE_TOL · NOISE_FLOOR ≈ 14 eps of ‖cₒ‖ ‖x‖ (the rounding
-#: level of the modal sum)
+#: judged on an absolute error of REFINE_TOL · NOISE_FLOOR = 3e-13 of ‖cₒ‖ max ‖x‖: the
+#: rounding of a modal sum (or a dense solve) in such an output grows next to a lightly damped
+#: pole of the other outputs (measured 5e-15 of ‖cₒ‖ max ‖x‖ at ζ = 0.01, 20 eps)
 ZERO_OUTPUT = 1.0e-12
-NOISE_FLOOR = 1.0e-5
+NOISE_FLOOR = 1.0e-3
 METHODS = ("auto", "modal", "schur", "banded", "sparse", "direct")
 
 _SCHUR_CHUNK = 48  # frequencies per trsyl call: its cost has an O(n F_chunk²) part
 _CHUNK_ELEMENTS = 4_000_000  # complex numbers per frequency chunk in the modal route (64 MB)
 _RESIDUE_ELEMENTS = 20_000_000  # n·p·m up to which the residue matrix is formed (320 MB)
+_PM_CHUNK_ELEMENTS = 1 << 17  # complex coefficients per block of the modal GEMM (2 MB)
 
 
 @dataclass(frozen=True, eq=False)
@@ -585,6 +587,14 @@ class ModalForm:
             return None
         lam, is_real, KK = pairs
         F, r, q = len(s), len(lam), self.q
+        chunk = max(16, _PM_CHUNK_ELEMENTS // max(2 * r, 1))
+        if F > chunk:
+            # blocks of frequencies whose coefficients stay in cache (one pass over 2 000
+            # frequencies at once wrote 50 MB of temporaries at 1 000 states)
+            out = np.empty((KK.shape[0], F), dtype=complex)
+            for a in range(0, F, chunk):
+                out[:, a:a + chunk] = self.evaluate_pm(s[a:a + chunk])
+            return out
         folded = 0 < q <= self._FOLD_MAX
         coef = np.empty((2 * r + (q * q if folded else 0), F), dtype=complex)
         # λ = a + ib: g₁ + g₂ = 2(s − a)/d and i(g₁ − g₂) = −2b/d with d = (s − λ)(s − λ̄),

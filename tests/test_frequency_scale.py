@@ -1,0 +1,245 @@
+"""Tests of the large-model parts of railrig.analysis.frequency: the rows of V⁻¹ from the left
+eigenvectors (clusters of repeated eigenvalues), the a-priori rounding bound that decides
+where the modal sum is probed, outputs that are zero to rounding, and the timed route choice.
+
+References (outside the code under test): dense LU solves of ``(sI − A) X = B`` (numpy), with
+one step of iterative refinement where the reference has to be more accurate than the modal
+sum (Golub & Van Loan, Matrix Computations, 4th ed., §3.5.3); ``numpy.linalg.inv`` of the
+eigenvector matrix; the closed-form receptance ``1/(k − mω² + jcω)`` of a single-DOF
+oscillator (Inman, Engineering Vibration, 4th ed., Pearson 2014, eq. 2.76).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import railrig
+from railrig.analysis import frequency as fr
+from railrig.analysis.frequency import ModalForm, frequency_response, route_costs
+from railrig.analysis.numerics import balanced
+from railrig.equations.statespace import StateSpace
+
+EPS = np.finfo(float).eps
+
+
+def _oscillators(k, m, c):
+    """Block diagonal state matrix of uncoupled oscillators, position/velocity per block."""
+    blocks = [np.array([[0.0, 1.0], [-ki / mi, -ci / mi]]) for ki, mi, ci in zip(k, m, c,
+                                                                                   strict=True)]
+    n = 2 * len(blocks)
+    A = np.zeros((n, n))
+    for i, b in enumerate(blocks):
+        A[2 * i:2 * i + 2, 2 * i:2 * i + 2] = b
+    return A
+
+
+def _system(A, B, C, name="test"):
+    n = A.shape[0]
+    return StateSpace(A, B, C, np.zeros((C.shape[0], B.shape[1])),
+                      tuple(f"x{i}" for i in range(n)),
+                      tuple(f"u{j}" for j in range(B.shape[1])),
+                      tuple(f"y{i}" for i in range(C.shape[0])), name=name)
+
+
+def _dense(sys_, s, refine=False):
+    """(F, p, m) by dense LU solves (one step of iterative refinement when asked)."""
+    eye = np.eye(sys_.n_states)
+    out = []
+    for sk in s:
+        M = sk * eye - sys_.A
+        X = np.linalg.solve(M, sys_.B)
+        if refine:
+            X = X + np.linalg.solve(M, sys_.B - M @ X)
+        out.append(sys_.C @ X)
+    return np.stack(out)
+
+
+def test_left_vectors_of_repeated_eigenvalues_inverted_by_cluster():
+    """Three identical oscillators (every eigenvalue triple) among twelve distinct ones, in a
+    random orthogonal basis: LAPACK's left and right vectors are not biorthogonal inside the
+    triple eigenspaces; the form must invert those clusters (and only them), and its V⁻¹ must
+    be the inverse of V (reference: numpy.linalg.inv)."""
+    rng = np.random.default_rng(41)
+    k = np.r_[[4.0e4] * 3, rng.uniform(1e4, 1e5, 12)]
+    m = np.r_[[100.0] * 3, rng.uniform(50.0, 150.0, 12)]
+    c = np.r_[[50.0] * 3, rng.uniform(20.0, 80.0, 12)]
+    A0 = _oscillators(k, m, c)
+    n = A0.shape[0]
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    B0 = np.zeros((n, 2))
+    B0[1::2, 0] = 1.0 / m
+    B0[1::2, 1] = rng.standard_normal(len(m)) / m
+    C0 = np.zeros((3, n))
+    C0[:, 0::2] = rng.standard_normal((3, len(m)))
+    sys_ = _system(Q.T @ A0 @ Q, Q.T @ B0, C0 @ Q)
+    form = ModalForm(sys_)
+    assert form.ok and form.q == 0
+    sizes = sorted(len(J) for J, _ in form._clusters)
+    assert sizes == [3, 3], sizes       # the two triple eigenvalues (λ and its conjugate)
+    assert "_Wx" not in form.__dict__   # the modal sum did not need V⁻¹ itself
+    # V⁻¹ V = I: off the diagonal to _BIORTH_TOL (1e-12) plus the rounding n eps κ of the
+    # products (κ ≤ ~10 here): 1e-10 leaves a margin of 30
+    assert np.abs(form.Wx @ form.Vx - np.eye(n)).max() < 1e-10
+    # against an independent inverse of V: cond(V) ~ 10 here, so 1e-10 relative is wide
+    inv = np.linalg.inv(form.Vx)
+    assert np.abs(form.Wx - inv).max() < 1e-10 * np.abs(inv).max()
+    # condition numbers: 1/|uᴴv| outside the clusters, ‖w‖‖v‖ inside; both are ‖w‖ ‖v‖ of the
+    # rows of the independent inverse (unit v), to the same rounding
+    np.testing.assert_allclose(form.kappa, np.linalg.norm(inv, axis=1), rtol=1e-8)
+    s = 2j * np.pi * np.linspace(1.0, 6.0, 50)
+    h = form.evaluate(s)
+    ref = _dense(sys_, s)
+    # plain modal sum, no refinement: rounding ~ eps κ |H| (κ ≤ ~10): 1e-11 is wide
+    assert np.abs(h - ref).max() < 1e-11 * np.abs(ref).max()
+
+
+def test_distinct_eigenvalues_need_no_inverse():
+    """Distinct eigenvalues: the rows of V⁻¹ are the scaled left vectors, no cluster and no
+    inverse is formed, and κₖ = 1/|uₖᴴ vₖ| equals ‖wₖ‖‖vₖ‖ from an independent inverse."""
+    rng = np.random.default_rng(42)
+    k, m, c = rng.uniform(1e4, 1e5, 20), rng.uniform(50.0, 150.0, 20), rng.uniform(5, 80, 20)
+    A0 = _oscillators(k, m, c)
+    n = A0.shape[0]
+    A0 += 1e-6 * np.triu(rng.standard_normal((n, n)), 2) * np.abs(A0).max()  # non-normal
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    sys_ = _system(Q.T @ A0 @ Q, rng.standard_normal((n, 2)), rng.standard_normal((2, n)))
+    form = ModalForm(sys_)
+    assert form.ok and form.q == 0 and form._clusters == []
+    assert "_Wx" not in form.__dict__
+    inv = np.linalg.inv(form.Vx)
+    # κ up to ~1e2 here; the inverse is accurate to eps cond(V) ≈ 1e-13 relative: 1e-8 wide
+    np.testing.assert_allclose(form.kappa, np.linalg.norm(inv, axis=1), rtol=1e-8)
+    assert np.abs(form.Wx - inv).max() < 1e-10 * np.abs(inv).max()
+
+
+def test_rounding_bound_covers_the_plain_modal_error():
+    """The a-priori bound decides which grid points are probed: wherever the plain modal sum
+    misses a dense solve (refined once: the reference) by more than a tenth of REFINE_TOL,
+    BOUND_SAFETY × the bound must reach that error.  The coach on the servo-hydraulic stand
+    is the worst case measured (error/bound up to 9.7 where the error exceeds 3e-11, so
+    BOUND_SAFETY = 100 leaves a margin of 10)."""
+    sys_ = balanced(railrig.state_space(railrig.load_model("coach-hydraulic-stand")))
+    form = ModalForm(sys_)
+    assert form.ok
+    f = np.linspace(0.1, 60.0, 1200)
+    s = 2j * np.pi * f
+    h = form.evaluate(s)
+    ref = _dense(sys_, s, refine=True)
+    scale = form._scales(s, ref)
+    err = (np.abs(h - ref) / scale[None, :, None]).max(axis=(1, 2))
+    bound = form.rounding_bound(s, scale)
+    big = err > fr.REFINE_TOL / 10
+    assert big.any()              # the case is a real test: the plain sum does miss here
+    assert np.all(fr.BOUND_SAFETY * bound[big] >= err[big])
+    # and the automatic route refines those points: within the 1e-9 target everywhere
+    frf = frequency_response(sys_, f)
+    assert frf.method == "modal+refined"
+    out = np.transpose(frf.values, (2, 0, 1)) - sys_.D[None] - s[:, None, None] * sys_.D1[None]
+    assert (np.abs(out - ref) / scale[None, :, None]).max() < 1e-9
+
+
+def test_output_zero_to_rounding_does_not_force_refinement():
+    """Two uncoupled oscillators (x and y) in a random orthogonal basis, forced in x only: the
+    y output is exactly zero, and ~eps of the x output in a modal sum.  It is judged on that
+    absolute size, not relative to itself, so the plain modal sum stands (no refinement), and
+    the x output is the closed-form receptance."""
+    kx, ky, m, c = 4.0e4, 9.0e4, 100.0, 40.0
+    A0 = _oscillators([kx, ky], [m, m], [c, c])
+    rng = np.random.default_rng(43)
+    Q, _ = np.linalg.qr(rng.standard_normal((4, 4)))
+    B0 = np.array([[0.0], [1.0 / m], [0.0], [0.0]])
+    C0 = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    sys_ = _system(Q.T @ A0 @ Q, Q.T @ B0, C0 @ Q)
+    f = np.linspace(0.5, 10.0, 300)
+    w = 2 * np.pi * f
+    frf = frequency_response(sys_, f)
+    assert frf.method == "modal"
+    hx = frf.values[0, 0]
+    # the 1e-9 target relative to the largest |H| (measured 2e-12 of it next to the ζ = 0.01
+    # resonance, where the plain sum's rounding grows like eps |λ| / |s − λ|)
+    exact = 1.0 / (kx - m * w ** 2 + 1j * c * w)
+    assert np.abs(hx - exact).max() < 1e-9 * np.abs(exact).max()
+    # y: rounding noise of the x response only, grown next to the ζ = 0.01 resonance like
+    # eps |λ| / |s − λ| (measured 1.1e-13 of the largest |H_x|; 1e-11 leaves a margin of 90)
+    assert np.abs(frf.values[1, 0]).max() < 1e-11 * np.abs(hx).max()
+
+
+def _coupled_chain(n_dof, rng, extra):
+    """A chain of n_dof masses with ``extra`` springs between random pairs: the bandwidth of A
+    after reordering grows with ``extra``."""
+    K = np.zeros((n_dof, n_dof))
+    kk = rng.uniform(1e5, 2e5, n_dof)
+    for i in range(n_dof):
+        K[i, i] += kk[i]
+        if i:
+            K[i, i] += kk[i]
+            K[i - 1, i - 1] += 0.0
+            K[i, i - 1] -= kk[i]
+            K[i - 1, i] -= kk[i]
+            K[i - 1, i - 1] += kk[i]
+    for _ in range(extra):
+        i, j = rng.choice(n_dof, 2, replace=False)
+        kij = rng.uniform(1e4, 1e5)
+        K[i, i] += kij
+        K[j, j] += kij
+        K[i, j] -= kij
+        K[j, i] -= kij
+    m = rng.uniform(50.0, 100.0, n_dof)
+    Cd = 1e-3 * K
+    n = 2 * n_dof
+    A = np.zeros((n, n))
+    A[:n_dof, n_dof:] = np.eye(n_dof)
+    A[n_dof:, :n_dof] = -K / m[:, None]
+    A[n_dof:, n_dof:] = -Cd / m[:, None]
+    B = np.zeros((n, 2))
+    B[n_dof, 0] = 1.0 / m[0]
+    B[n_dof + n_dof // 2, 1] = 1.0 / m[n_dof // 2]
+    C = np.zeros((3, n))
+    C[0, 0] = C[1, n_dof // 3] = C[2, n_dof - 1] = 1.0
+    return _system(A, B, C, name=f"chain-{n_dof}+{extra}")
+
+
+@pytest.mark.parametrize("extra", [0, 400])
+def test_route_choice_times_close_routes_and_runs_the_cheapest(extra):
+    """A plain chain (banded after reordering) and the same chain with 400 random couplings
+    (no band): the per-frequency routes are timed when their estimate comes close to the
+    dense routes, the route run is the cheapest estimate, it is named with its reason, and
+    the result matches dense solves to the 1e-9 target."""
+    sys_ = _coupled_chain(150, np.random.default_rng(44 + extra), extra)
+    f = np.linspace(0.5, 40.0, 600)
+    s = 2j * np.pi * f
+    choice = route_costs(sys_, len(f), s=s)
+    assert choice.estimates[choice.method] == min(choice.estimates.values())
+    if extra == 0:
+        assert choice.estimates["banded"] < np.inf
+        assert "timed at 3 frequencies" in choice.reason
+    else:
+        assert choice.estimates["banded"] == np.inf and "half-bandwidth" in choice.reason
+        assert choice.method == "modal"
+    frf = frequency_response(sys_, f)
+    assert frf.attrs["route_reason"].startswith("cheapest estimated route")
+    sub = slice(None, None, 60)
+    ref = np.transpose(_dense(sys_, s[sub]), (1, 2, 0))
+    scale = np.abs(ref).max(axis=(1, 2), keepdims=True)
+    # the accuracy target of every route: 1e-9 relative to each output's largest |H|
+    assert (np.abs(frf.values[:, :, sub] - ref) / scale).max() < 1e-9
+
+
+def test_trial_timing_gives_up_on_a_route_that_cannot_win():
+    """A per-frequency route whose first step, times the number of frequencies, already
+    exceeds the limit is not timed further (the trial costs one step)."""
+    calls = []
+
+    def setup():
+        def step(sk):
+            calls.append(sk)
+            return np.zeros((1, 1))
+        return step
+
+    s = np.array([1j, 2j, 3j])
+    est = fr._time_per_frequency(setup, s, 10 ** 9, give_up=1e-12)
+    assert len(calls) == 1 and est > 0
+    calls.clear()
+    est = fr._time_per_frequency(setup, s, 10, give_up=np.inf)
+    assert len(calls) == 1 + 3 * fr.TRIAL_REPEATS and np.isfinite(est)
