@@ -7,6 +7,9 @@ automatic frequency response and modal_analysis against the bound they cannot be
 Medians of ``--repeat`` runs (default 3), every measurement interleaved with the others so
 that a change of the machine's load affects all alike; the load average is printed.
 
+Every goal is printed with "met" or "NOT MET".  The number of BLAS threads is the caller's
+(``OMP_NUM_THREADS``/``OPENBLAS_NUM_THREADS``): railrig and python-control get the same.
+
 Run: ``.venv/bin/python benchmarks/bound.py [--bodies 90 --elements 400]``.
 """
 
@@ -64,18 +67,25 @@ def main() -> None:
     frf = out["railrig frequency_response (auto)"]
     print(f"  route: {frf.method} — {frf.attrs['route_reason']}")
     t_frf = med["railrig frequency_response (auto)"]
-    print(f"  FRF / bound {t_frf / med['eig + solve + GEMM (bound)']:.2f}; modal_analysis / "
-          f"eig {med['railrig modal_analysis'] / med['eig']:.2f}; python-control / railrig "
-          f"FRF {med['python-control frequency_response'] / t_frf:.1f}x")
     sub = np.linspace(0, len(f) - 1, 20).astype(int)
     n = sys_.n_states
-    worst = 0.0
     h = frf.values
     ref = np.stack([C @ np.linalg.solve(sk * np.eye(n) - A, B) + sys_.D for sk in s[sub]], -1)
     scale = np.abs(ref).max(axis=(1, 2), keepdims=True)
     worst = float(np.max(np.abs(h[:, :, sub] - ref) / scale))
-    print(f"  railrig vs dense LU at 20 frequencies: {worst:.1e}; load average "
-          f"{os.getloadavg()[0]:.1f} at the end")
+    r_bound = t_frf / med["eig + solve + GEMM (bound)"]
+    r_modal = med["railrig modal_analysis"] / med["eig"]
+    r_peer = med["python-control frequency_response"] / t_frf
+    goals = [(f"FRF (auto) {t_frf:.3f} s for {len(f)} frequencies", "< 1 s", t_frf < 1.0),
+             (f"FRF / bound {r_bound:.2f}", "<= 1.5", r_bound <= 1.5),
+             (f"modal_analysis / eig {r_modal:.2f}", "<= 1.5", r_modal <= 1.5),
+             (f"python-control / railrig FRF {r_peer:.1f}x", ">= 10x", r_peer >= 10.0),
+             (f"railrig vs dense LU at 20 frequencies {worst:.1e}", "<= 1e-9", worst <= 1e-9)]
+    print("  goals:")
+    for what, goal, met in goals:
+        print(f"    {what:52s} goal {goal:8s} {'met' if met else 'NOT MET'}")
+    print(f"  load average {os.getloadavg()[0]:.1f} at the end; BLAS threads "
+          f"{os.environ.get('OPENBLAS_NUM_THREADS', os.environ.get('OMP_NUM_THREADS', 'unset'))}")
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ per element, ``k |Lφ|²``, give an automatic engineering label ("carbody bounce
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Collection
 from dataclasses import dataclass, field
@@ -430,6 +431,15 @@ def _label(by_dof, by_body, by_dir, phi, dofs, positions, structures) -> str:
 _GROUP_RE = re.compile(r"^(.*?)_?(\d+)$")
 
 
+@functools.lru_cache(maxsize=65536)
+def _group_of(name: str) -> tuple[str, int] | None:
+    """``(family, number)`` of a numbered body name (``wheelset_2`` → ``("wheelset", 2)``),
+    else ``None``; cached: the labels of hundreds of modes ask for the same names (93 000
+    regular-expression matches for the 540 modes of a 90-body model, measured)."""
+    m = _GROUP_RE.match(name)
+    return (m.group(1), int(m.group(2))) if m else None
+
+
 def merge_structures(by_body: dict[str, float],
                      structures: dict[str, list[str]]) -> dict[str, float]:
     """Kinetic-energy shares per body, the segments of every declared structure (rigid
@@ -457,12 +467,12 @@ def _family(partners: list[str], bodies: list[str]):
     one family of bodies (all members listed, in number order), else ``None``."""
     if len(partners) < 3:
         return None
-    keys = {(_GROUP_RE.match(b).group(1) if _GROUP_RE.match(b) else None) for b in partners}
+    keys = {(_group_of(b)[0] if _group_of(b) else None) for b in partners}
     if len(keys) != 1 or None in keys:
         return None
     (key,) = keys
-    members = [b for b in bodies if _GROUP_RE.match(b) and _GROUP_RE.match(b).group(1) == key]
-    members.sort(key=lambda b: int(_GROUP_RE.match(b).group(2)))
+    members = [b for b in bodies if _group_of(b) and _group_of(b)[0] == key]
+    members.sort(key=lambda b: _group_of(b)[1])
     return key, members
 
 
