@@ -7,12 +7,13 @@ flexible coaches (rigid-finite-element carbodies), at about 100, 1 000 and 3 000
 FRF columns: ``railrig.frequency_response`` with the automatic route choice (the route it
 took in brackets) and ``control.StateSpace.frequency_response`` (SLICOT TB05AD through slycot)
 at 2 000 frequencies (0.1–60 Hz; 0.5–200 Hz for the chain), wall time (median of
-``--repeat`` runs, default 3), ratio, and the largest difference of each from a dense LU solve
-of ``(sI − A) X = B`` at 20 frequencies spread over the grid (per output, relative to that
-output's largest |H|).  Time-response columns (rows up to ``--time-states`` states): 10⁶ steps
-of 1 ms (``--steps``) by ``railrig.simulate`` (first-order hold) against
-``control.forced_response`` and ``scipy.signal.lsim`` (both first-order hold), the ratio to the
-faster peer and railrig's largest difference from lsim relative to each output's peak.
+``--repeat`` runs, default 3; ``--repeat-large``, default 1, above 2 000 states), ratio,
+and the largest difference of each from a dense LU solve of ``(sI − A) X = B`` at 20
+frequencies spread over the grid (per output, relative to that output's largest |H|).
+Time-response columns (rows up to ``--time-states`` states): 10⁶ steps of 1 ms (``--steps``) by
+``railrig.simulate`` (first-order hold) against ``control.forced_response`` and
+``scipy.signal.lsim`` (both first-order hold), the ratio to the faster peer and railrig's
+largest difference from lsim relative to each output's peak.
 
 Run: ``.venv/bin/python benchmarks/families.py [--sizes 100,1000,3000] [--repeat 3]``.
 """
@@ -93,6 +94,9 @@ def main() -> None:
     ap.add_argument("--sizes", default="100,1000,3000",
                     help="approximate state counts, comma-separated")
     ap.add_argument("--repeat", type=int, default=3, help="runs per timing (median)")
+    ap.add_argument("--repeat-large", type=int, default=1,
+                    help="runs per timing for rows above 2 000 states (python-control takes "
+                         "about a minute a run at 3 000 states)")
     ap.add_argument("--steps", type=int, default=1_000_000, help="time-response steps")
     ap.add_argument("--time-states", type=int, default=100,
                     help="time responses for rows up to this many states")
@@ -102,7 +106,8 @@ def main() -> None:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load average {load:.1f} at start; OMP_NUM_THREADS="
-          f"{os.environ.get('OMP_NUM_THREADS', 'unset')}; median of {args.repeat}")
+          f"{os.environ.get('OMP_NUM_THREADS', 'unset')}; median of {args.repeat} "
+          f"({args.repeat_large} above 2 000 states)")
     head = (f"{'family':15} {'model':24} {'states':>6} {'route':>14} {'railrig s':>9} "
             f"{'p-c s':>8} {'ratio':>6} {'err rr':>8} {'err p-c':>8} | "
             f"{'sim s':>6} {'peer s':>7} {'ratio':>6} {'err':>7}")
@@ -121,8 +126,9 @@ def main() -> None:
         omega = 2 * np.pi * fam_f
         frequency_response(sys_, fam_f[:5])
         ct.frequency_response(omega[:5])
-        t_rr, ours = median_time(lambda s=sys_, f=fam_f: frequency_response(s, f), args.repeat)
-        t_ct, resp = median_time(lambda c=ct, w=omega: c.frequency_response(w), args.repeat)
+        repeat = args.repeat if sys_.n_states <= 2000 else args.repeat_large
+        t_rr, ours = median_time(lambda s=sys_, f=fam_f: frequency_response(s, f), repeat)
+        t_ct, resp = median_time(lambda c=ct, w=omega: c.frequency_response(w), repeat)
         theirs = resp.magnitude * np.exp(1j * resp.phase)
         sub = np.linspace(0, len(fam_f) - 1, 20).astype(int)
         ref = dense(sys_, fam_f[sub])
