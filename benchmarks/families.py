@@ -7,7 +7,9 @@ flexible coaches (rigid-finite-element carbodies), at about 100, 1 000 and 3 000
 FRF columns: ``railrig.frequency_response`` with the automatic route choice (the route it
 took in brackets) and ``control.StateSpace.frequency_response`` (SLICOT TB05AD through slycot)
 at 2 000 frequencies (0.1–60 Hz; 0.5–200 Hz for the chain), wall time (median of
-``--repeat`` runs, default 3; ``--repeat-large``, default 1, above 2 000 states), ratio,
+``--repeat`` runs, default 3; ``--repeat-large``, default 1, above 2 000 states; above 2 000
+states python-control is timed at ``--peer-frequencies`` and twice as many frequencies and
+extrapolated linearly to the grid, marked ``~``), ratio,
 and the largest difference of each from a dense LU solve of ``(sI − A) X = B`` at 20
 frequencies spread over the grid (per output, relative to that output's largest |H|).
 Time-response columns (rows up to ``--time-states`` states): 10⁶ steps of 1 ms (``--steps``) by
@@ -94,9 +96,12 @@ def main() -> None:
     ap.add_argument("--sizes", default="100,1000,3000",
                     help="approximate state counts, comma-separated")
     ap.add_argument("--repeat", type=int, default=3, help="runs per timing (median)")
+    ap.add_argument("--peer-frequencies", type=int, default=200,
+                    help="above 2 000 states, time python-control at this many and twice as "
+                         "many frequencies and extrapolate to the grid (0: the whole grid; "
+                         "it took 1 063 s for the 3 000-state chain on the loaded machine)")
     ap.add_argument("--repeat-large", type=int, default=1,
-                    help="runs per timing for rows above 2 000 states (python-control takes "
-                         "about a minute a run at 3 000 states)")
+                    help="runs per timing for rows above 2 000 states")
     ap.add_argument("--steps", type=int, default=1_000_000, help="time-response steps")
     ap.add_argument("--time-states", type=int, default=100,
                     help="time responses for rows up to this many states")
@@ -128,14 +133,31 @@ def main() -> None:
         ct.frequency_response(omega[:5])
         repeat = args.repeat if sys_.n_states <= 2000 else args.repeat_large
         t_rr, ours = median_time(lambda s=sys_, f=fam_f: frequency_response(s, f), repeat)
-        t_ct, resp = median_time(lambda c=ct, w=omega: c.frequency_response(w), repeat)
-        theirs = resp.magnitude * np.exp(1j * resp.phase)
         sub = np.linspace(0, len(fam_f) - 1, 20).astype(int)
+        mark = " "
+        if sys_.n_states > 2000 and args.peer_frequencies:
+            # python-control's cost is a fixed part (one Hessenberg reduction) plus a part per
+            # frequency: timed at k and 2k frequencies (k = --peer-frequencies) and
+            # extrapolated to the whole grid (marked ~); its accuracy is taken at the 20
+            # reference frequencies
+            k = args.peer_frequencies
+            t_k, _ = median_time(lambda c=ct, w=omega[:k]: c.frequency_response(w), repeat)
+            t_2k, _ = median_time(lambda c=ct, w=omega[:2 * k]: c.frequency_response(w),
+                                  repeat)
+            per = max(t_2k - t_k, 0.0) / k
+            t_ct = max(t_k - k * per, 0.0) + len(omega) * per
+            resp = ct.frequency_response(omega[sub])
+            theirs = np.zeros((len(sys_.outputs), len(sys_.inputs), len(fam_f)), dtype=complex)
+            theirs[:, :, sub] = resp.magnitude * np.exp(1j * resp.phase)
+            mark = "~"
+        else:
+            t_ct, resp = median_time(lambda c=ct, w=omega: c.frequency_response(w), repeat)
+            theirs = resp.magnitude * np.exp(1j * resp.phase)
         ref = dense(sys_, fam_f[sub])
         e_rr = row_error(ours.values[:, :, sub], ref)
         e_ct = row_error(theirs[:, :, sub], ref)
         line = (f"{family:15} {label:24} {sys_.n_states:6d} {ours.method:>14} {t_rr:9.3f} "
-                f"{t_ct:8.3f} {t_ct / t_rr:6.1f} {e_rr:8.1e} {e_ct:8.1e} | ")
+                f"{mark}{t_ct:7.2f} {t_ct / t_rr:6.1f} {e_rr:8.1e} {e_ct:8.1e} | ")
         if sys_.n_states <= args.time_states:
             t_sim, t_peer, e_sim = time_row(sys_, args.steps)
             line += f"{t_sim:6.2f} {t_peer:7.2f} {t_peer / t_sim:6.1f} {e_sim:7.1e}"
