@@ -241,8 +241,8 @@ def test_trial_timing_gives_up_on_a_route_that_cannot_win():
         return step
 
     s = np.array([1j, 2j, 3j])
-    est = fr._time_per_frequency(setup, s, 10 ** 9, give_up=1e-12)
+    est = fr.time_per_frequency(setup, s, 10 ** 9, give_up=1e-12)
     assert len(calls) == 1 and est > 0
     calls.clear()
-    est = fr._time_per_frequency(setup, s, 10, give_up=np.inf)
+    est = fr.time_per_frequency(setup, s, 10, give_up=np.inf)
     assert len(calls) == 1 + 3 * fr.TRIAL_REPEATS and np.isfinite(est)

@@ -83,6 +83,7 @@ __all__ = [
     "structure",
     "eig_left_right",
     "gemm_rate",
+    "time_per_frequency",
 ]
 
 #: Largest eigenvalue condition number ``κ_k = ‖w_k‖ ‖v_k‖`` (unit-norm right vectors v, left
@@ -1005,7 +1006,7 @@ def route_costs(sys_: StateSpace, n_frequencies: int, *,
             for key, run in (("banded", lambda: _banded_step(sys_, st)),
                              ("sparse", lambda: _superlu_step(sys_))):
                 if np.isfinite(est[key]) and est[key] < 3.0 * best_dense:
-                    est[key] = _time_per_frequency(run, s_trial, F, 3.0 * best_dense)
+                    est[key] = time_per_frequency(run, s_trial, F, 3.0 * best_dense)
                     timed.append(key)
             if timed:
                 notes.append(f"{' and '.join(timed)} timed at {len(s_trial)} frequencies")
@@ -1047,7 +1048,7 @@ def _trial_frequencies(sys_: StateSpace, s: np.ndarray | None) -> np.ndarray:
     return np.full(TRIAL_FREQUENCIES, s0)
 
 
-def _time_per_frequency(setup, s: np.ndarray, n_frequencies: int,
+def time_per_frequency(setup, s: np.ndarray, n_frequencies: int,
                         give_up: float = np.inf) -> float:
     """Estimated seconds of a per-frequency route over ``n_frequencies`` frequencies:
     ``setup()`` (timed once) returns the step ``s ↦ H(s)``, which is timed at each trial
