@@ -14,14 +14,16 @@ the input, unwrapped along frequency.
 Numerical routes (every one on the balanced system, LAPACK gebal, except ``"direct"``):
 
 ``"modal"``
-    ``A = V Λ V⁻¹`` once (from one real Schur form), then ``H = (C V) diag(1/(s − λ)) (V⁻¹ B)``
+    ``A = V Λ V⁻¹`` once (one LAPACK geev with left and right vectors; the rows of ``V⁻¹``
+    from the left vectors, see :func:`_left_inverse`), then ``H = (C V) diag(1/(s − λ)) (V⁻¹ B)``
     — a rank-n sum per frequency, O(n p m) per frequency and fully vectorised.  Its rounding
     error grows with the condition numbers ``κ_k`` of the eigenvalues; eigenvalues with
     ``κ_k > 1e4`` (the Jordan pair of a rigid-body mode, nearly defective pairs) are first
     split off into a small real block by a reordered Schur form and a Sylvester equation, and
     that block is solved directly at every frequency.  Residual refinement at probe
-    frequencies (spread over the grid and next to every lightly damped pole) decides where the
-    sum is refined (see :meth:`ModalForm.evaluate_auto`).
+    frequencies (spread over the grid and next to lightly damped poles, where an a-priori
+    rounding bound says the sum may miss the tolerance) decides where the sum is refined (see
+    :meth:`ModalForm.evaluate_auto`).
 ``"schur"``
     The complex Schur form ``A = Z T Zᴴ`` once (the robust route of A. J. Laub, Efficient
     multivariable frequency response computations, IEEE Trans. Automatic Control 26 (1981);
@@ -42,8 +44,9 @@ Numerical routes (every one on the balanced system, LAPACK gebal, except ``"dire
 
 ``method="auto"`` estimates the cost of every route before committing to one
 (:func:`route_costs`: n³ for the eigen and Schur decompositions, the bandwidth after reverse
-Cuthill–McKee reordering for the banded LU, the envelope bound and, when that bound is close to
-the best, a timed trial factorisation for SuperLU, the number of frequencies and channels) and
+Cuthill–McKee reordering for the banded LU, the envelope bound for SuperLU, the number of
+frequencies and channels; the banded and SuperLU routes timed at three grid frequencies when
+their estimate comes close to the dense routes) and
 runs the cheapest; when the modal route's accuracy condition fails (the split leaves
 ``κ_k > 1e4``) the Schur route runs instead.  The result says which route ran and why:
 ``attrs["method"]``, ``attrs["route_reason"]``, ``attrs["route_estimates"]``.
