@@ -187,11 +187,13 @@ def test_trained_on_one_seed_family_scored_on_another(coach_random):
 
 
 # 30 single-fault/healthy cases of family B, 9 labels (chance 1/9 top-1, 1/3 top-3).
-# Measured while writing the test: neural 0.900 top-1 / 0.967 top-3, fuzzy 0.333 / 0.700.
-# Each bound sits about 3 binomial standard deviations (sqrt(p(1-p)/30): 0.055, 0.033,
-# 0.086, 0.084) below the measured value; the fuzzy bounds are above chance, not more
-TOP1_BOUND = {"neural": 0.75, "fuzzy": 0.15}
-TOP3_BOUND = {"neural": 0.85, "fuzzy": 0.45}
+# Measured: neural 0.900 top-1 / 0.967 top-3; fuzzy 0.567 / 0.767 with the pair penalty
+# fitted on the training set (0.333 / 0.700 with the fixed penalty of 9 σ²). Each bound sits
+# about 3 binomial standard deviations (sqrt(p(1-p)/30): 0.055, 0.033, 0.090, 0.077) below
+# the measured value (on 30 cases these bounds cannot tell the two penalties apart; the
+# held-out protocol in the docs, 70 and 30 damper cases, does: 0.000 → 0.829, 0.100 → 0.933)
+TOP1_BOUND = {"neural": 0.75, "fuzzy": 0.30}
+TOP3_BOUND = {"neural": 0.85, "fuzzy": 0.53}
 
 
 def test_cli_random_test_dataset_fault_run_and_diagnose(tmp_path, capsys):

@@ -48,8 +48,15 @@ healthy rule has ``r = ‖z‖`` (the curves start at a 25 % loss, so that a hea
 observation is nearer the healthy rule than any fault's).  *Double faults*: for every pair
 ``(a, b)`` the features are modelled as ``α z_a + β z_b`` (the shifts at half value, added:
 the linearisation), ``α, β ≥ 0`` by least squares, and the rule ``a+b`` fires with
-``exp(−(r_ab² + 9)/2)`` — the penalty 9 (one 3-σ feature) keeps a pair from explaining a
-single fault's scatter.  The confidences are the firing degrees normalised to sum 1; their
+``exp(−(r_ab² + P)/2)``.  The penalty ``P`` keeps a pair from explaining a single fault's
+scatter; it is fitted on the training set: the largest gain ``r_true² − min_ab r_ab²`` of the
+best pair over the true single-fault rule among the training set's single-fault cases, and
+at least 9 (one 3-σ feature).  A pair therefore wins only where it explains more than a
+second pattern ever explained of a single fault in training.  (With the fixed 9 the pairs
+took every coach damper case of the held-out sets: the fault curves are computed at one
+operating condition and without the measurement's bias, and a second, free amplitude fits
+that misfit; the gain reached 373 σ² on the coach's training cases and 111 σ² on the freight
+wagon's.)  The confidences are the firing degrees normalised to sum 1; their
 temperature (:func:`railrig.diagnosis.calibrate`) turns ``r²/2`` into ``r²/(2T)``.
 """
 
@@ -73,7 +80,7 @@ __all__ = ["FuzzyDiagnoser", "trapezoid", "membership"]
 
 REFERENCE_FACTOR = 0.5  # the sensitivities are shifts at half the nominal value
 PATTERN_FACTORS = (0.75, 0.6, 0.5, 0.35, 0.2, 0.1)  # points of each fault curve
-PAIR_PENALTY = 9.0  # σ²: what a second fault must explain more than one fault (a 3-σ feature)
+PAIR_PENALTY = 9.0  # σ²: the least a second fault must explain more than one (a 3-σ feature)
 WEIGHT_CAP = 10.0  # σ: no single (e.g. a peak that jumps between modes) feature dominates a rule
 TERMS = ("decreased", "normal", "increased")
 
@@ -130,6 +137,7 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         self.sigma: np.ndarray | None = None
         self.rules: list[dict[str, Any]] = []
         self.reference: dict[str, float] = {}
+        self.pair_penalty = PAIR_PENALTY  # σ², fitted by fit() for the pattern inference
 
     @property
     def labels(self) -> list[str]:
@@ -215,7 +223,30 @@ class FuzzyDiagnoser(RecordingDiagnoser):
                 + [float(min(others[j], WEIGHT_CAP)) for j in quiet],
                 "sensitivity": [float(v) for v in s]})
         self.smooth = smooth
+        self.pair_penalty = PAIR_PENALTY
+        if self.inference == "pattern":
+            self.pair_penalty = self._fitted_pair_penalty(train)
         return self
+
+    def _fitted_pair_penalty(self, train: xr.Dataset) -> float:
+        """The largest gain of the best double-fault rule over the true single-fault rule,
+        ``max (r_true² − min_pair r_ab²)``, over the training set's single-fault cases of the
+        candidates, and at least :data:`PAIR_PENALTY` (see the module docstring)."""
+        labels = [str(v) for v in train["label"].values]
+        single = np.array([lab in self.labels[:-1] for lab in labels])
+        if not single.any():
+            return PAIR_PENALTY
+        z = self.normalised(train["features"].values[single], train["payload_kg"].values[single],
+                            train["speed_m_s"].values[single])
+        dist, _ = self._pattern(z)
+        names, pd, _ = self._pairs(z)
+        if not names:
+            return PAIR_PENALTY
+        true = np.array([self.labels.index(lab) for lab, s in zip(labels, single, strict=True)
+                         if s])
+        gain = dist[np.arange(true.size), true] ** 2 - np.min(pd ** 2, axis=1)
+        gain = gain[np.isfinite(gain)]
+        return float(max(PAIR_PENALTY, gain.max())) if gain.size else PAIR_PENALTY
 
     def _check(self) -> None:
         if not self.rules:
@@ -305,7 +336,7 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         labels: single faults, healthy, then pairs."""
         dist, sev = self._pattern(z)
         names, pd, ps = self._pairs(z)
-        logit = np.hstack([-0.5 * dist ** 2, -0.5 * (pd ** 2 + PAIR_PENALTY)])
+        logit = np.hstack([-0.5 * dist ** 2, -0.5 * (pd ** 2 + self.pair_penalty)])
         severity = np.hstack([sev, ps[:, :, 0] if names else np.zeros((z.shape[0], 0))])
         return logit, severity, self.labels + names
 
@@ -386,6 +417,7 @@ class FuzzyDiagnoser(RecordingDiagnoser):
                 "sigma": self.sigma.tolist(), "rules": self.rules,
                 "reference": self.reference, "temperature": self.temperature,
                 "inference": self.inference, "smooth": [bool(v) for v in self.smooth],
+                "pair_penalty": self.pair_penalty,
                 "curves": None if self.curves is None else self.curves.tolist(),
                 "novelty": None if self.novelty is None else self.novelty.to_dict()}
 
@@ -403,6 +435,7 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         out.sigma = np.asarray(doc["sigma"], float)
         out.rules = list(doc["rules"])
         out.reference = dict(doc.get("reference", {}))
+        out.pair_penalty = float(doc.get("pair_penalty", PAIR_PENALTY))
         if doc.get("novelty") is not None:
             from .novelty import NoveltyTest
 
