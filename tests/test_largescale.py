@@ -180,7 +180,7 @@ def test_memory_limit_is_named(monkeypatch):
     assert out.method in ("banded", "sparse")
     assert "memory limit" in out.attrs["route_reason"]
     monkeypatch.setenv("RAILRIG_MEMORY_LIMIT", "lots")
-    with pytest.raises(railrig.ModelError, match="RAILRIG_MEMORY_LIMIT"):
+    with pytest.raises(railrig.InputError, match="RAILRIG_MEMORY_LIMIT"):
         ls.memory_limit()
 
 

@@ -117,7 +117,7 @@ import scipy.sparse.linalg as spl
 import xarray as xr
 
 from ..equations.assembly import Matrices, assemble
-from ..errors import AnalysisError, ModelError, check_labels
+from ..errors import AnalysisError, InputError, ModelError, check_labels
 from ..model import Model
 from .frequency import FrequencyResponse, gemm_rate, label_response, structure
 from .timeresp import TimeResponse, modal_gains
@@ -156,7 +156,7 @@ def memory_limit() -> int:
         try:
             lim = int(float(env))
         except ValueError as err:
-            raise ModelError(f"RAILRIG_MEMORY_LIMIT must be a number of bytes, got {env!r}"
+            raise InputError(f"RAILRIG_MEMORY_LIMIT must be a number of bytes, got {env!r}"
                              ) from err
         avail = min(avail, lim)
     return int(avail)
@@ -527,7 +527,7 @@ def lowest_modes(system: Model | SecondOrder, n_modes: int = 50, *, shift: float
     n = eq.n_dofs
     k = int(n_modes)
     if not 1 <= k < 2 * n - 1:
-        raise ModelError(f"n_modes must be between 1 and {2 * n - 2} for {n} DOFs, got {k}")
+        raise InputError(f"n_modes must be between 1 and {2 * n - 2} for {n} DOFs, got {k}")
     rng = np.random.default_rng(16) if rng is None else rng
     sigma, lu = _factor_shift(eq, shift)
     lam, phi, ncv = _arpack(eq, lu, sigma, k, False, rng, tol)
@@ -822,16 +822,16 @@ def simulate(system: Model | SecondOrder, time_s, inputs: Mapping[str, Any], *,
                          "moment inputs only (a displacement input acts through its rate)")
     t = np.asarray(time_s, dtype=float).ravel()
     if len(t) < 2 or not np.all(np.diff(t) > 0):
-        raise ModelError("time must have at least 2 increasing samples")
+        raise InputError("time must have at least 2 increasing samples")
     h = (t[-1] - t[0]) / (len(t) - 1)
     if np.max(np.abs(np.diff(t) - h)) > 1e-9 * max(abs(h), abs(t[-1])):
-        raise ModelError("time must be uniformly spaced")
+        raise InputError("time must be uniformly spaced")
     pos = check_labels("input", list(inputs), eq.inputs)
     U = np.zeros((len(t), len(eq.inputs)))
     for j, (name, v) in zip(pos, inputs.items(), strict=True):
         arr = np.asarray(v, dtype=float)
         if arr.shape != t.shape:
-            raise ModelError(f"input '{name}': samples must match the time grid {t.shape}, "
+            raise InputError(f"input '{name}': samples must match the time grid {t.shape}, "
                              f"got {arr.shape}")
         U[:, j] = arr
     dU = np.gradient(U, h, axis=0)

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from ..errors import InputError, ModelError
+from ..errors import InputError
 from ..io import atomic_path, atomic_write_text
 from ..model import Model
 from .faults import HEALTHY, fault_scenarios, sample_conditions, suspension_paths
@@ -249,7 +249,7 @@ def build_dataset(model: Model, *, candidates: Sequence[str], n_conditions: int 
         if not p.startswith("inputs."):
             model.get_parameter(p)  # LabelError names the valid ones
     if features not in ("exact", "recorded"):
-        raise ModelError(f"features must be 'exact' or 'recorded', got {features!r}")
+        raise InputError(f"features must be 'exact' or 'recorded', got {features!r}")
     fs = feature_set or default_feature_set(model)
     if exclude_channels:
         fs = select_channels(fs, exclude=exclude_channels)

@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from ..errors import AnalysisError, InputError, ModelError, check_labels
+from ..errors import AnalysisError, InputError, check_labels
 from ..model import Model, Output
 from .faults import FaultedModel, OperatingCondition, Scenario, apply_scenario, sensor_gains
 from .frftest import RandomDrive
@@ -657,7 +657,7 @@ def select_channels(fs: FeatureSet, *, include: str | None = None,
 
     Raises
     ------
-    ModelError
+    InputError
         If no channel is left.
     """
     import dataclasses
@@ -670,7 +670,7 @@ def select_channels(fs: FeatureSet, *, include: str | None = None,
 
     chans = tuple(c for c in fs.channels if keep(c))
     if not chans:
-        raise ModelError(f"no channel left of {', '.join(fs.channels)} (include {include!r}, "
+        raise InputError(f"no channel left of {', '.join(fs.channels)} (include {include!r}, "
                          f"exclude {list(exclude)!r})")
     def blocks(values: tuple[float, ...], per: int) -> tuple[float, ...]:
         return tuple(v for k, c in enumerate(fs.channels) if keep(c)

@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from ..errors import InputError, ModelError
+from ..errors import InputError
 from .evaluation import Diagnosis, faulty_elements
 from .faults import HEALTHY
 from .novelty import FALSE_ALARM, NoveltyTest
@@ -77,7 +77,7 @@ def fit_temperature(log_confidence: np.ndarray, truth_column: np.ndarray) -> flo
     L = np.asarray(log_confidence, float)
     cols = np.asarray(truth_column, int)
     if L.shape[0] == 0:
-        raise ModelError("no prediction to fit a temperature on")
+        raise InputError("no prediction to fit a temperature on")
     rows = np.arange(len(cols))
 
     def nll(log_t: float) -> float:
@@ -98,7 +98,7 @@ def calibrate(diagnoser, ds: xr.Dataset) -> float:
     truth = [str(v) for v in ds["label"].values]
     rows = [k for k, t in enumerate(truth) if t in labels]
     if not rows:
-        raise ModelError("calibration set has no case with a label the diagnoser knows")
+        raise InputError("calibration set has no case with a label the diagnoser knows")
     cols = np.array([labels.index(truth[k]) for k in rows])
     diagnoser.temperature = fit_temperature(L[rows], cols)
     return diagnoser.temperature
@@ -627,7 +627,7 @@ def run_protocol(train: xr.Dataset, heldout: Mapping[str, xr.Dataset], model, *,
     from .neural import NeuralDiagnoser
 
     if not heldout:
-        raise ModelError("run_protocol: give at least one held-out set")
+        raise InputError("run_protocol: give at least one held-out set")
     known = {str(v) for v in train["label"].values}
     for set_name, ds in (novel or {}).items():
         if all(str(v) == HEALTHY or str(v) in known for v in ds["label"].values):
@@ -669,7 +669,7 @@ def plot_reliability(scores: Sequence[HeldOutScore], path):
 
     scores = list(scores)
     if not scores:
-        raise ModelError("plot_reliability: nothing to draw")
+        raise InputError("plot_reliability: nothing to draw")
     fig, axes = plt.subplots(1, len(scores), figsize=(2.8 * len(scores) + 0.6, 3.2),
                              squeeze=False)
     for ax, s in zip(axes[0], scores, strict=True):
