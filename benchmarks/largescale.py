@@ -32,7 +32,13 @@ def main() -> None:
     ap.add_argument("--modes", type=int, default=50)
     ap.add_argument("--frequencies", type=int, default=2000, help="0: time response only")
     ap.add_argument("--steps", type=int, default=12_000, help="time-response steps of 1 ms")
+    ap.add_argument("--check-estimate", action="store_true",
+                    help="only check the time-response error estimate on a 540-DOF train "
+                         "against scipy.signal.lsim on its full state space")
     args = ap.parse_args()
+    if args.check_estimate:
+        check_estimate()
+        return
     t0 = time.perf_counter()
     model = train_model(args.coaches, args.segments)
     eq = ls.second_order(model)
@@ -136,6 +142,50 @@ def time_response(eq, modes, steps: int) -> None:
           f"to its peak {diff.max():.1e} (median {np.median(diff):.1e}), relative to the "
           f"largest output peak {overall:.1e}; output peaks "
           + ", ".join(f"{v:.1e}" for v in peak[live]))
+    est = np.array([out.data[o].attrs["truncation_error_estimate"] for o in eq.outputs])
+    print(f"  railrig's truncation error estimate ({out.data.attrs['error_check_frequencies']} "
+          f"check frequencies): relative to the largest output peak "
+          f"{out.data.attrs['truncation_error_estimate_relative']:.1e}; Newmark difference / "
+          f"estimate per output " + ", ".join(f"{v:.2f}" for v in np.abs(y - ref).max(axis=0)
+                                              / np.maximum(est, 1e-300)))
+
+
+def check_estimate() -> None:
+    """The time-response truncation error estimate against the true error: a 10-coach train
+    with 3 carbody segments (540 DOF, small enough for a dense reference), a sin² pulse of 3 s
+    on the first input, 6 000 steps of 1 ms, with 50, 150 and 400 modes; the reference is
+    ``scipy.signal.lsim`` (exact discretisation for piecewise-linear inputs) on the full state
+    space."""
+    import scipy.signal as sps
+
+    import railrig
+
+    model = train_model(10, 3)
+    eq = ls.second_order(model)
+    sys_ = railrig.state_space(model)
+    h, steps, T = 1e-3, 6000, 3.0
+    t = np.arange(steps) * h
+    force = 1.0e4 * np.where(t < T, np.sin(np.pi * t / T) ** 2, 0.0)
+    name = eq.inputs[0]
+    j = sys_.inputs.index(name)
+    _, ref, _ = sps.lsim((sys_.A, sys_.B[:, [j]], sys_.C, sys_.D[:, [j]]), force, t,
+                         interp=True)
+    peak = np.abs(ref).max()
+    print(f"train of 10 coaches x 3 segments: {eq.n_dofs} DOF; sin² pulse of {T:g} s on "
+          f"'{name}', {steps} steps of {h:g} s; reference scipy.signal.lsim")
+    print("  modes  reach Hz  true error / peak  estimate / peak  true / estimate per output "
+          "(<= 1: bounded)  s")
+    for n_modes in (50, 150, 400):
+        modes = ls.lowest_modes(eq, n_modes)
+        t0 = time.perf_counter()
+        out = ls.simulate(eq, t, {name: force}, modes=modes)
+        sec = time.perf_counter() - t0
+        y = np.column_stack([out[o] for o in eq.outputs])
+        err = np.abs(y - ref).max(axis=0)
+        est = np.array([out.data[o].attrs["truncation_error_estimate"] for o in eq.outputs])
+        print(f"  {n_modes:5d}  {modes.radius / (2 * np.pi):8.2f}  {err.max() / peak:17.1e}  "
+              f"{est.max() / peak:15.1e}  " + " ".join(f"{v:.2f}" for v in err / est)
+              + f"  {sec:.2f}")
 
 
 if __name__ == "__main__":

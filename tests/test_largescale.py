@@ -153,6 +153,36 @@ def test_large_simulate_matches_lsim():
         assert np.abs(out[name] - y[:, o]).max() < 1e-4 * peak, name
 
 
+@pytest.mark.parametrize("n_modes, pulse_s", [(16, 0.5), (40, 0.2)])
+def test_simulate_error_estimate_covers_the_true_truncation_error(n_modes, pulse_s):
+    """Few modes and a pulse whose u'' jumps at the start: the truncation error is large
+    (accelerations), and the estimate (Fourier inversion bound with |ΔH| from direct solves)
+    must cover the true error against lsim on every output, without being uselessly loose."""
+    model = _chain(30, np.random.default_rng(4))
+    sys_ = railrig.state_space(model)
+    t = np.arange(4000) * 1e-3
+    u = 100.0 * np.where(t < pulse_s, np.sin(np.pi * t / pulse_s) ** 2, 0.0)
+    out = ls.simulate(model, t, {"Fz0": u}, n_modes=n_modes)
+    j = sys_.inputs.index("Fz0")
+    _, y, _ = sps.lsim((sys_.A, sys_.B[:, [j]], sys_.C, sys_.D[:, [j]]), u, t, interp=True)
+    peak = np.abs(y).max()
+    assert 0 < out.data.attrs["truncation_error_estimate_relative"]
+    for o, name in enumerate(sys_.outputs):
+        err = np.abs(out[name] - y[:, o]).max()
+        est = out.data[name].attrs["truncation_error_estimate"]
+        # lsim's own error (exact discretisation, O(eps) per step) and the O(h²) difference
+        # quotients of u', u'' (1e-6 relative at these pulse lengths) are far below the
+        # truncation error of 16/40 modes (measured 1e-3 … 1e-1 of the peak), so ``err`` is the
+        # truncation's; the estimate is a triangle-inequality bound up to the sampling of
+        # |ΔH| (measured err/est 0.2–0.8 on trains and chains), so it must cover err, with
+        # 1e-6 of the peak for the other errors
+        assert err <= est + 1e-6 * peak, (name, err, est)
+        # and it must say something: not more than 30x the true error where the error is
+        # well above the other errors (measured at most ~5x)
+        if err > 1e-4 * peak:
+            assert est <= 30 * err, (name, err, est)
+
+
 def test_route_choice_is_reported_and_follows_the_structure():
     chain = railrig.state_space(_chain(150, np.random.default_rng(5), "displacement"))
     f = np.linspace(0.1, 50.0, 400)

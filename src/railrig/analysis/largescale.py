@@ -92,6 +92,30 @@ Time responses (:func:`simulate`)
     ``M⁻¹ (P u − C q' − K q)``, would multiply the truncation error by ``(λ_k/s)²`` of the
     omitted modes.
 
+Time-response error estimate
+    The truncated response differs from the full one by ``e = Δh ∗ u``, the convolution of the
+    input with the impulse response of the truncation error ``ΔH(s) = H(s) − H_R(s)``.  By the
+    Fourier inversion integral and the triangle inequality, for every output o and every t
+    (real signals, so the integral over negative frequencies equals the one over positive)::
+
+        |e_o(t)| ≤ (1/π) ∫₀^∞ Σ_j |ΔH_oj(jω)| |U_j(jω)| dω
+
+    (Papoulis, The Fourier Integral and its Applications, McGraw-Hill 1962, ch. 2: the
+    inversion formula, and |∫ f| ≤ ∫ |f|).  ``U_j`` is taken as h times the discrete-time
+    Fourier transform of the samples, on the bins of a 2L-point FFT up to the Nyquist
+    frequency (causality: the outputs on the record depend only on the inputs on it, so the
+    zero continuation is exact); the integral is the sum over the bins.  ``|ΔH|`` comes from
+    two sources: below a quarter of the modes' reach ρ from the a-priori estimate above (which
+    holds there), and from there to the Nyquist frequency from direct solves at
+    ``check_points_per_decade`` logarithmically spaced frequencies (at least 96), interpolated
+    linearly in log |ΔH| against log ω.  It is an estimate, not a guaranteed bound: an omitted
+    resonance between two check frequencies can be under-sampled, and the input's content above
+    the Nyquist frequency (the first-order hold's sinc² tail) is left out.  Measured on a
+    540-DOF train of 10 coaches against :func:`scipy.signal.lsim` on the full state space
+    (benchmarks/largescale.py ``--check-estimate``) with 50, 150 and 400 modes, the true
+    largest error was 0.28–0.81 of the estimate on every output with 48 points a decade (with
+    32 a decade one output reached 1.02, with 16 a decade 2.0).
+
 Memory
     :func:`memory_limit` is the smaller of ``RAILRIG_MEMORY_LIMIT`` (bytes, when set) and the
     memory the operating system reports available; :func:`check_dense_fits` raises
@@ -796,7 +820,8 @@ class _Labels:
 # ----------------------------------------------------------------------------- time response
 def simulate(system: Model | SecondOrder, time_s, inputs: Mapping[str, Any], *,
              n_modes: int = 50, modes: LowModes | None = None,
-             speed: float | None = None) -> TimeResponse:
+             speed: float | None = None, estimate_error: bool = True,
+             check_points_per_decade: int = 48) -> TimeResponse:
     """Outputs of a large model for sampled force/moment inputs by the modal route on the
     retained modes plus the quasi-static residual (module docstring), first-order hold.
 
@@ -807,12 +832,22 @@ def simulate(system: Model | SecondOrder, time_s, inputs: Mapping[str, Any], *,
     inputs : mapping of input name to samples on the grid (inputs not named are zero).
     n_modes : int
         Modes kept (or ``modes`` computed before).
+    estimate_error : bool
+        Estimate the truncation error of every output (module docstring, "Time-response
+        error estimate"): one sparse direct solve per check frequency.
+    check_points_per_decade : int
+        Check frequencies a decade between a quarter of the modes' reach and the Nyquist
+        frequency (at least 96 in all).
 
     Returns
     -------
     TimeResponse
-        One variable per output (``attrs["units"]``), coord ``time`` (s); dataset ``attrs``
-        ``n_modes``, ``memory_bytes``, ``seconds``, ``method``.
+        One variable per output (``attrs["units"]``, and with ``estimate_error``
+        ``attrs["truncation_error_estimate"]``, the estimated largest |error| over the record
+        in the output's unit), coord ``time`` (s); dataset ``attrs`` ``n_modes``,
+        ``memory_bytes``, ``seconds``, ``method`` and, with ``estimate_error``,
+        ``truncation_error_estimate_relative`` (the largest estimate over the largest |output|
+        of the record) and ``error_check_frequencies`` (their number).
     """
 
     t0 = time.perf_counter()
@@ -823,6 +858,9 @@ def simulate(system: Model | SecondOrder, time_s, inputs: Mapping[str, Any], *,
     t = np.asarray(time_s, dtype=float).ravel()
     if len(t) < 2 or not np.all(np.diff(t) > 0):
         raise InputError("time must have at least 2 increasing samples")
+    if int(check_points_per_decade) < 1:
+        raise InputError(f"check_points_per_decade must be at least 1, got "
+                         f"{check_points_per_decade!r}")
     h = (t[-1] - t[0]) / (len(t) - 1)
     if np.max(np.abs(np.diff(t) - h)) > 1e-9 * max(abs(h), abs(t[-1])):
         raise InputError("time must be uniformly spaced")
@@ -868,8 +906,52 @@ def simulate(system: Model | SecondOrder, time_s, inputs: Mapping[str, Any], *,
                     coords={"time": xr.DataArray(t, dims=("time",), attrs={"units": "s"})})
     ds.attrs.update({"outputs": list(eq.outputs), "n_modes": int(len(lam)),
                      "memory_bytes": int(modes.attrs.get("memory_bytes", 0) + Zm.nbytes),
-                     "seconds": time.perf_counter() - t0, "method": "modal-truncation"})
+                     "method": "modal-truncation"})
+    if estimate_error:
+        bound, n_check = _truncation_error_in_time(eq, tr, U, h, int(check_points_per_decade))
+        for o, name in enumerate(eq.outputs):
+            ds[name].attrs["truncation_error_estimate"] = float(bound[o])
+        peak = float(np.abs(y).max())
+        ds.attrs["truncation_error_estimate_relative"] = (
+            float(bound.max() / peak) if peak > 0 else 0.0)
+        ds.attrs["error_check_frequencies"] = n_check
+    ds.attrs["seconds"] = time.perf_counter() - t0
     return TimeResponse(ds)
+
+
+def _truncation_error_in_time(eq: SecondOrder, tr: ModalTruncation, U: np.ndarray, h: float,
+                              per_decade: int) -> tuple[np.ndarray, int]:
+    """(estimated largest |error| of every output over the record, number of check
+    frequencies): ``(1/π) ∫ Σ_j |ΔH_oj| |U_j| dω`` on the bins of a 2L-point FFT (module
+    docstring, "Time-response error estimate")."""
+    used = np.flatnonzero(np.any(U != 0.0, axis=0))
+    p = len(eq.outputs)
+    if len(used) == 0:
+        return np.zeros(p), 0
+    L = U.shape[0]
+    spectrum = h * np.abs(np.fft.rfft(U[:, used], 2 * L, axis=0)).T          # (m_used, bins)
+    w = 2 * np.pi * np.fft.rfftfreq(2 * L, h)
+    dw = w[1] - w[0]
+    w_lo = max(w[1], 0.25 * tr.rho)
+    mag = np.zeros((p, len(used), len(w)))
+    low = w < w_lo
+    if np.any(low):
+        _, est = tr.evaluate(1j * w[low])
+        mag[:, :, low] = est[:, used, :]
+    n_check = 0
+    if w_lo < w[-1]:
+        decades = np.log10(w[-1] / w_lo)
+        n_check = max(96, int(np.ceil(per_decade * decades)) + 1)
+        wc = np.geomspace(w_lo, w[-1], n_check)
+        Z = _DynamicStiffness(eq)
+        dH = np.abs(_direct(eq, Z, 1j * wc) - tr.evaluate(1j * wc)[0])[:, used, :]
+        tiny = np.finfo(float).tiny
+        logw = np.log(w[~low])
+        for o in range(p):
+            for j in range(len(used)):
+                mag[o, j, ~low] = np.exp(np.interp(logw, np.log(wc),
+                                                   np.log(dH[o, j] + tiny)))
+    return (mag * spectrum[None, :, :]).sum(axis=(1, 2)) * dw / np.pi, n_check
 
 
 def _first_order_scan(a: complex, b0: complex, b1: complex, r: np.ndarray) -> np.ndarray:
