@@ -32,8 +32,8 @@ from ..equations.statespace import StateSpace, as_system
 from ..errors import LabelError
 from ..model import Model
 
-__all__ = ["Mode", "RealMode", "ModalResult", "modal_analysis", "undamped_modes",
-           "format_damping_ratio"]
+__all__ = ["Mode", "RealMode", "EnergyShares", "ModalResult", "energy_shares", "modal_analysis",
+           "undamped_modes", "format_damping_ratio"]
 
 DIRECTION_WORDS = {"x": "longitudinal", "y": "lateral", "z": "bounce", "rx": "roll",
                    "ry": "pitch", "rz": "yaw"}
@@ -58,8 +58,51 @@ def format_damping_ratio(zeta: float, percent: bool = False, digits: int = 3) ->
 
 
 @dataclass(frozen=True, eq=False)
+class EnergyShares:
+    """Shares of modal kinetic and strain energy of several modes of a mechanical model.
+
+    Kinetic ``Re(φ̄ ⊙ Mφ)`` per DOF (φ the mode shape over the model's DOFs, M the mass
+    matrix), normalised to sum 1 over the DOFs and summed per body and per direction; strain
+    ``k |Lφ|²`` per element (``L`` the deflection matrix, ``k`` the element stiffnesses; the
+    translation and twist rows and the ``[i]`` parts of one element summed together),
+    normalised to sum 1.  All shares are dimensionless; the arrays have one column per mode.
+
+    Attributes
+    ----------
+    dofs, bodies, directions, elements : tuple of str
+        The row labels of the four arrays (bodies and directions in order of first
+        appearance among the DOFs, elements in model order).
+    kinetic_by_dof, kinetic_by_body, kinetic_by_direction, strain_by_element : ndarray
+        Shares, shape (rows, modes).
+    """
+
+    dofs: tuple[str, ...]
+    bodies: tuple[str, ...]
+    directions: tuple[str, ...]
+    elements: tuple[str, ...]
+    kinetic_by_dof: np.ndarray
+    kinetic_by_body: np.ndarray
+    kinetic_by_direction: np.ndarray
+    strain_by_element: np.ndarray
+
+    def column(self, which: str, c: int) -> dict[str, float]:
+        """The shares ``which`` (an attribute name of the arrays) of mode column ``c`` as a
+        dictionary, label → share."""
+        names = {"kinetic_by_dof": self.dofs, "kinetic_by_body": self.bodies,
+                 "kinetic_by_direction": self.directions,
+                 "strain_by_element": self.elements}[which]
+        return dict(zip(names, getattr(self, which)[:, c].tolist(), strict=True))
+
+
+@dataclass(frozen=True, eq=False)
 class Mode:
-    """One oscillatory mode (a complex-conjugate pair of eigenvalues, ``Im λ > 0``)."""
+    """One oscillatory mode (a complex-conjugate pair of eigenvalues, ``Im λ > 0``).
+
+    The energy shares (``kinetic_by_body``, ``kinetic_by_direction``, ``kinetic_by_dof``,
+    ``strain_by_element``: dictionaries label → share, empty for an unlabelled mode) are
+    column ``column`` of the modes' common :class:`EnergyShares` table, turned into a
+    dictionary when first asked for (hundreds of modes of a large model have ~10⁶ shares).
+    """
 
     number: int
     eigenvalue: complex
@@ -68,11 +111,32 @@ class Mode:
     damping_ratio: float
     label: str
     shape: np.ndarray  # complex, over ModalResult.dofs
-    kinetic_by_body: dict[str, float]
-    kinetic_by_direction: dict[str, float]
-    kinetic_by_dof: dict[str, float]
-    strain_by_element: dict[str, float]
     index: int  # position of the eigenvalue in ModalResult.eigenvalues
+    shares: EnergyShares | None = field(default=None, repr=False)
+    column: int = 0  # column of this mode in ``shares``
+
+    def _shares(self, which: str) -> dict[str, float]:
+        return {} if self.shares is None else self.shares.column(which, self.column)
+
+    @functools.cached_property
+    def kinetic_by_body(self) -> dict[str, float]:
+        """Share of kinetic energy per body."""
+        return self._shares("kinetic_by_body")
+
+    @functools.cached_property
+    def kinetic_by_direction(self) -> dict[str, float]:
+        """Share of kinetic energy per direction (``x`` … ``rz``)."""
+        return self._shares("kinetic_by_direction")
+
+    @functools.cached_property
+    def kinetic_by_dof(self) -> dict[str, float]:
+        """Share of kinetic energy per DOF."""
+        return self._shares("kinetic_by_dof")
+
+    @functools.cached_property
+    def strain_by_element(self) -> dict[str, float]:
+        """Share of strain energy per element."""
+        return self._shares("strain_by_element")
 
     def energy(self) -> dict[str, Any]:
         """Shares of kinetic energy per body and direction and of strain energy per element."""
@@ -221,8 +285,7 @@ def modal_analysis(source: Model | StateSpace, *,
     source : Model or StateSpace
     labels : bool or collection of int
         ``True`` (default): energy shares and a label for every oscillatory mode.  ``False``:
-        none (label ``"mode K"``, empty energy dicts), or only for the mode numbers given; the
-        labelling costs more than the eigendecomposition for hundreds of modes.
+        none (label ``"mode K"``, empty energy dicts), or only for the mode numbers given.
     eigen : (eigenvalues, left, right), optional
         A previous ``scipy.linalg.eig(A, left=True, right=True)`` of the same ``A`` (e.g. a
         result's ``(eigenvalues, left, right)``), to label further modes without solving again.
@@ -238,6 +301,14 @@ def modal_analysis(source: Model | StateSpace, *,
     railrig.equations.spectrum.SpectrumWarning
         When the eigenvalues within rounding of zero and the rigid-body modes of the stiffness
         null space disagree (the physics then decides which are zero).
+
+    Notes
+    -----
+    The energy shares of all labelled modes are computed at once (one product with the mass
+    and the deflection matrices, sums per body and direction), and the decisions of the
+    labels — the bodies in order of their share, the leading direction, the shares of the
+    declared structures — are taken for all modes together on those arrays; only the words
+    of each label are put together mode by mode.
 
     Examples
     --------
@@ -263,24 +334,17 @@ def modal_analysis(source: Model | StateSpace, *,
     undamped = None
     rigid = spec.rigid.rigid_body_modes
     if mech is not None:
-        f_und, _ = undamped_modes(system)
-        undamped = f_und
+        undamped = _undamped_frequencies(system)
         dofs = mech.dofs
         N = mech.null_space
-        M = mech.matrices.mass
-        L = mech.matrices.deflection
-        kk = mech.matrices.element_stiffness
-        el_names = mech.matrices.element_names
-        positions = {b.name: np.asarray(b.position) for b in mech.matrices.model.bodies}
-        structures = _declared_structures(mech.matrices.model)
+        pos = mech.position_states
     else:
         dofs = system.states
-    modes = []
     order = np.flatnonzero(osc)
     order = order[np.argsort(np.abs(lam[order]), kind="stable")]
     nums = np.arange(1, len(order) + 1)
     if mech is not None:
-        shapes = N @ vr[mech.position_states][:, order]          # (n_dofs, modes)
+        shapes = _expand(N, vr[np.ix_(pos, order)])                 # (n_dofs, modes)
     else:
         shapes = vr[:, order].copy()
     if shapes.size:
@@ -292,83 +356,240 @@ def modal_analysis(source: Model | StateSpace, *,
     if mech is not None and labels is not False:
         wanted = np.ones(len(order), dtype=bool) if labels is True else np.isin(nums,
                                                                                list(labels))
+    shares = None
     if wanted.any():
-        # energy shares of all labelled modes at once: kinetic Re(φ̄ ⊙ Mφ) per DOF, summed
-        # per body and direction by 0/1 grouping matrices; strain k |Lφ|² per element
-        # (translation and twist rows, and the [i] parts of one element, summed together)
-        sel = shapes[:, wanted]
-        ke = np.clip(np.real(np.conj(sel) * (M @ sel)), 0.0, None)
-        tot = ke.sum(axis=0)
-        tot[tot == 0] = 1.0
-        ke = ke / tot[None, :]
-        body_of, dir_of = zip(*(d.rsplit(".", 1) for d in dofs), strict=True)
-        body_names, body_idx = np.unique(np.array(body_of), return_inverse=True)
-        dir_names, dir_idx = np.unique(np.array(dir_of), return_inverse=True)
-        # first-appearance order, as the per-mode dictionaries had
-        body_order = np.argsort([body_of.index(b) for b in body_names], kind="stable")
-        dir_order = np.argsort([dir_of.index(d) for d in dir_names], kind="stable")
-        ke_body = np.zeros((len(body_names), ke.shape[1]))
-        np.add.at(ke_body, body_idx, ke)
-        ke_dir = np.zeros((len(dir_names), ke.shape[1]))
-        np.add.at(ke_dir, dir_idx, ke)
-        se = kk[:, None] * np.abs(L @ sel) ** 2                     # (2 n_el, modes)
-        bases = [re.sub(r"\[\d\]$", "", nm) for nm in el_names]
-        base_names = list(dict.fromkeys(bases))
-        base_idx = np.array([base_names.index(b) for b in bases], dtype=int)
-        se_el = np.zeros((len(base_names), se.shape[1]))
-        if len(base_idx):
-            np.add.at(se_el, base_idx, se[0::2] + se[1::2])
-        s_tot = se_el.sum(axis=0)
-        s_tot[s_tot == 0] = 1.0
-        se_el = se_el / s_tot[None, :]
-        bn = [str(body_names[i]) for i in body_order]
-        dn = [str(dir_names[i]) for i in dir_order]
-        ke_body, ke_dir = ke_body[body_order], ke_dir[dir_order]
+        sel = shapes if wanted.all() else shapes[:, wanted]
+        shares = energy_shares(mech, sel)
+        mode_labels = _Labeller(mech).labels(shares, sel)
     col = np.cumsum(wanted) - 1
+    modes = []
     for j, (num, k) in enumerate(zip(nums.tolist(), order.tolist(), strict=True)):
+        # scalar by scalar: numpy's vectorised |λ| can differ from the scalar one in the last
+        # bit, and the frequencies place the grids of the reports
         lk = lam[k]
         wn = abs(lk)
-        phi = shapes[:, j]
+        numbers = (num, complex(lk), wn / (2 * np.pi), lk.imag / (2 * np.pi),
+                   float(-lk.real / wn))
         if wanted[j]:
-            c = col[j]
-            by_dof = dict(zip(dofs, ke[:, c].tolist(), strict=True))
-            by_body = dict(zip(bn, ke_body[:, c].tolist(), strict=True))
-            by_dir = dict(zip(dn, ke_dir[:, c].tolist(), strict=True))
-            by_el = dict(zip(base_names, se_el[:, c].tolist(), strict=True))
-            label = _label(by_dof, by_body, by_dir, phi, dofs, positions, structures)
+            modes.append(Mode(*numbers, mode_labels[col[j]], shapes[:, j], int(k), shares,
+                              int(col[j])))
         else:
-            by_dof, by_body, by_dir, by_el = {}, {}, {}, {}
-            label = f"mode {num}"
-        modes.append(Mode(num, complex(lk), wn / (2 * np.pi), lk.imag / (2 * np.pi),
-                          float(-lk.real / wn), label, phi, by_body, by_dir, by_dof, by_el, int(k)))
+            modes.append(Mode(*numbers, f"mode {num}", shapes[:, j], int(k)))
     reals = []
-    for k in np.flatnonzero(is_real)[np.argsort(-lam[is_real].real)]:
+    ridx = np.flatnonzero(is_real)[np.argsort(-lam[is_real].real)]
+    rlabels = _real_labels(mech, dofs, vr, ridx) if len(ridx) else []
+    for k, label in zip(ridx.tolist(), rlabels, strict=True):
         lr = float(lam[k].real)
-        if mech is not None:
-            phi = np.real(N @ vr[mech.position_states, k])
-            ke = np.clip(phi * (M @ phi), 0, None)
-            if ke.sum() > 0:
-                by_dof = {d: float(v / ke.sum()) for d, v in zip(dofs, ke, strict=True)}
-                _, by_dir = _group(by_dof)
-                top = max(by_dof, key=by_dof.get)
-                label = f"{top} (over-damped)"
-            else:
-                label = "non-mechanical state"
-        else:
-            label = "real"
         reals.append(RealMode(lr, -1.0 / lr if lr != 0 else np.inf, label, int(k)))
     return ModalResult(lam, vr, vl, tuple(modes), tuple(reals), int(zero.sum()), rigid,
                        tuple(dofs), undamped, system, spec)
 
 
-def _group(by_dof: dict[str, float]):
-    by_body: dict[str, float] = {}
-    by_dir: dict[str, float] = {}
-    for label, v in by_dof.items():
-        body, d = label.rsplit(".", 1)
-        by_body[body] = by_body.get(body, 0.0) + v
-        by_dir[d] = by_dir.get(d, 0.0) + v
-    return by_body, by_dir
+def _undamped_frequencies(system: StateSpace) -> np.ndarray:
+    """The frequencies of :func:`undamped_modes` (Hz) without its shapes (the eigenvalues of
+    the symmetric generalised problem alone: two thirds of the cost at 540 DOFs, measured)."""
+    red = system.mechanics.matrices.reduced
+    K = 0.5 * (red.stiffness + red.stiffness.T)
+    w2 = sla.eigh(K, red.mass, eigvals_only=True)
+    return np.sqrt(np.clip(w2, 0.0, None)) / (2 * np.pi)
+
+
+def _expand(N: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """``N V`` for the real null-space basis N of the constraints and complex V: V itself
+    when N is the identity (no constraints), else two real products (half the operations of
+    the complex product numpy would make)."""
+    if N.shape[0] == N.shape[1] and np.array_equal(N, np.eye(N.shape[0])):
+        return V.copy()
+    out = np.empty((N.shape[0], V.shape[1]), dtype=complex)
+    np.matmul(N, V.real, out=out.real)
+    np.matmul(N, V.imag, out=out.imag)
+    return out
+
+
+def energy_shares(mech, shapes: np.ndarray) -> EnergyShares:
+    """The :class:`EnergyShares` of the mode shapes ``shapes`` (n_dofs, k; complex, over the
+    DOFs of ``mech``, a state space's ``mechanics``), all modes at once: two real products
+    with the (sparse) mass and deflection matrices, sums per body, direction and element."""
+    M = mech.matrices.mass
+    L = mech.matrices.deflection
+    kk = mech.matrices.element_stiffness
+    el_names = mech.matrices.element_names
+    dofs = mech.dofs
+    pr, pi = np.ascontiguousarray(shapes.real), np.ascontiguousarray(shapes.imag)
+    # Re(φ̄ ⊙ Mφ) = φr ⊙ Mφr + φi ⊙ Mφi for real M: two real products
+    ke = np.clip(pr * (M @ pr) + pi * (M @ pi), 0.0, None)
+    tot = ke.sum(axis=0)
+    tot[tot == 0] = 1.0
+    ke = ke / tot[None, :]
+    body_of, dir_of = zip(*(d.rsplit(".", 1) for d in dofs), strict=True)
+    body_names, body_idx = np.unique(np.array(body_of), return_inverse=True)
+    dir_names, dir_idx = np.unique(np.array(dir_of), return_inverse=True)
+    # first-appearance order
+    body_order = np.argsort([body_of.index(b) for b in body_names], kind="stable")
+    dir_order = np.argsort([dir_of.index(d) for d in dir_names], kind="stable")
+    ke_body = np.zeros((len(body_names), ke.shape[1]))
+    np.add.at(ke_body, body_idx, ke)
+    ke_dir = np.zeros((len(dir_names), ke.shape[1]))
+    np.add.at(ke_dir, dir_idx, ke)
+    Lr, Li = L @ pr, L @ pi
+    se = kk[:, None] * (Lr * Lr + Li * Li)                            # (2 n_el, modes)
+    bases = [re.sub(r"\[\d\]$", "", nm) for nm in el_names]
+    base_names = list(dict.fromkeys(bases))
+    where = {b: i for i, b in enumerate(base_names)}
+    base_idx = np.array([where[b] for b in bases], dtype=int)
+    se_el = np.zeros((len(base_names), se.shape[1]))
+    if len(base_idx):
+        np.add.at(se_el, base_idx, se[0::2] + se[1::2])
+    s_tot = se_el.sum(axis=0)
+    s_tot[s_tot == 0] = 1.0
+    se_el = se_el / s_tot[None, :]
+    return EnergyShares(tuple(dofs), tuple(str(body_names[i]) for i in body_order),
+                        tuple(str(dir_names[i]) for i in dir_order), tuple(base_names),
+                        ke, ke_body[body_order], ke_dir[dir_order], se_el)
+
+
+class _Labeller:
+    """The labels of many modes of one mechanical model (see :func:`modal_analysis`).
+
+    The rules, for the kinetic-energy shares of a mode:
+
+    1. a declared structure (``metadata.structures``, two or more segment bodies) holding
+       at least 60 % of the energy: the structure's rigid, bending or torsion label;
+    2. otherwise, with the segments of every structure merged under its name: one body
+       holding ≥ 60 % (or the only body) gives ``"<body> <motion>"`` (the motion from the
+       body's own shares per direction, the sway from its roll centre);
+    3. else the partners are the bodies holding ≥ 15 % (or the four largest); the leading
+       direction is the one of the largest share; three or more numbered members of one
+       family with a leading direction ≥ 50 % give ``"<family>s <direction> (1+ 2− …)"``
+       with the phase of each member; a leading direction below 50 % gives the largest
+       body's motion ``"(coupled)"``; else ``"<partners> <direction>[ in (anti)phase]"``.
+
+    The name tables (body of every DOF, merged structures, families) are built once; the
+    orderings and thresholds are evaluated for all modes at once.
+    """
+
+    def __init__(self, mech):
+        model = mech.matrices.model
+        self.positions = {b.name: np.asarray(b.position) for b in model.bodies}
+        self.structures = _declared_structures(model)
+        self.dofs = tuple(mech.dofs)
+        self.dof_index = {d: i for i, d in enumerate(self.dofs)}
+
+    def labels(self, energies: EnergyShares, shapes: np.ndarray) -> list[str]:
+        """One label per column of ``shapes`` (the modes of ``energies``)."""
+        ke, kb, kd = (energies.kinetic_by_dof, energies.kinetic_by_body,
+                      energies.kinetic_by_direction)
+        bodies, directions = energies.bodies, energies.directions
+        body_row = {b: i for i, b in enumerate(bodies)}
+        k = ke.shape[1]
+        zeros = np.zeros(k)
+        # shares of the declared structures, summed in their members' order (as Python's
+        # sum over the members would), and the first structure holding ≥ 60 % of each mode
+        groups = [(g, mem) for g, mem in self.structures.items() if len(mem) >= 2]
+        first_structure = np.full(k, -1)
+        for gi, (_, members) in enumerate(groups):
+            share = 0.0 + zeros
+            for mname in members:
+                share = share + (kb[body_row[mname]] if mname in body_row else zeros)
+            first_structure[(first_structure < 0) & (share >= 0.6)] = gi
+        # the bodies with every structure merged under its name (merge_structures)
+        merged: dict[str, np.ndarray] = {b: kb[i] for i, b in enumerate(bodies)}
+        for name, members in groups:
+            total = 0.0 + zeros
+            for mname in members:
+                total = total + merged.pop(mname, zeros)
+            merged[name] = total
+        names = list(merged)
+        row = {b: i for i, b in enumerate(names)}
+        ms = np.array(list(merged.values())).reshape(len(names), k)
+        # descending shares, ties in the merged order (a stable sort, as sorted() with the
+        # key −share); the leading direction is the first largest (as max() of a dict)
+        ranks = np.argsort(-ms, axis=0, kind="stable")
+        n_partners = np.sum(ms >= 0.15, axis=0)
+        d_top = np.argmax(kd, axis=0)
+        families = _families(names)
+        out = []
+        for c in range(k):
+            phi, kc = shapes[:, c], ke[:, c]
+            if first_structure[c] >= 0:
+                gname, members = groups[first_structure[c]]
+                out.append(_structure_label(gname, members, self._share(kc),
+                                            self._value(phi), self.positions))
+                continue
+            rank = ranks[:, c]
+            top = names[rank[0]]
+            if ms[rank[0], c] >= 0.6 or len(names) == 1:
+                out.append(f"{top} {_body_motion(top, self._share(kc), self._value(phi))}")
+                continue
+            npart = int(n_partners[c])
+            partners = [names[i] for i in rank[:npart if npart else 4]]
+            d = directions[d_top[c]]
+            dir_share = kd[d_top[c], c]
+            words = DIRECTION_WORDS[d]
+            family = _family(partners, families)
+            value = self._value(phi)
+            if family is not None and dir_share >= 0.5:
+                fname, fmembers = family
+                ref0 = value(f"{fmembers[0]}.{d}")
+                signs = []
+                for b in fmembers:
+                    v = value(f"{b}.{d}")
+                    ref = ref0 if abs(ref0) > 0 else v
+                    share = ms[row[b], c] if b in row else 0.0
+                    mark = "0" if share < 0.02 or abs(v) == 0 else (
+                        "+" if np.real(v * np.conj(ref)) > 0 else "−")
+                    signs.append(f"{_GROUP_RE.match(b).group(2)}{mark}")
+                out.append(f"{fname}s {words} ({' '.join(signs)})")
+                continue
+            more = [f"+{len(partners) - 3}"] if len(partners) > 3 else []
+            partners = natural_order(partners[:3]) + more
+            phase = ""
+            if len(partners) == 2:
+                a, b = value(f"{partners[0]}.{d}"), value(f"{partners[1]}.{d}")
+                if abs(a) > 0 and abs(b) > 0:
+                    phase = " in phase" if np.real(a * np.conj(b)) > 0 else " in antiphase"
+            if dir_share < 0.5:
+                if top in self.structures:
+                    what = _structure_label(top, self.structures[top], self._share(kc), value,
+                                            self.positions)
+                    out.append(f"{what} (coupled)")
+                else:
+                    out.append(f"{top} {_body_motion(top, self._share(kc), value)} (coupled)")
+                continue
+            out.append(f"{', '.join(partners)} {words}{phase}")
+        return out
+
+    def _share(self, column: np.ndarray):
+        """The kinetic-energy share of a DOF by name (0 for a name that is no DOF)."""
+        index = self.dof_index
+
+        def share(name: str) -> float:
+            i = index.get(name)
+            return 0.0 if i is None else float(column[i])
+        return share
+
+    def _value(self, phi: np.ndarray):
+        """The mode-shape component of a DOF by name (0 for a name that is no DOF)."""
+        index = self.dof_index
+
+        def value(name: str):
+            i = index.get(name)
+            return 0 if i is None else phi[i]
+        return value
+
+
+def _real_labels(mech, dofs, vr: np.ndarray, ridx: np.ndarray) -> list[str]:
+    """Labels of the real (over-damped) eigenvalues ``ridx``: the DOF with the largest share
+    of kinetic energy of the real shape, all at once."""
+    if mech is None:
+        return ["real"] * len(ridx)
+    phi = np.real(_expand(mech.null_space, vr[np.ix_(mech.position_states, ridx)]))
+    ke = np.clip(phi * (mech.matrices.mass @ phi), 0, None)
+    tot = ke.sum(axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        top = np.argmax(ke / np.where(tot > 0, tot, 1.0)[None, :], axis=0)
+    return [f"{dofs[t]} (over-damped)" if s > 0 else "non-mechanical state"
+            for t, s in zip(top.tolist(), tot.tolist(), strict=True)]
 
 
 def _declared_structures(model: Model) -> dict[str, list[str]]:
@@ -380,52 +601,16 @@ def _declared_structures(model: Model) -> dict[str, list[str]]:
             if isinstance(v, list | tuple)}
 
 
-def _label(by_dof, by_body, by_dir, phi, dofs, positions, structures) -> str:
-    shape = dict(zip(dofs, phi, strict=True))
-    bodies_sorted = sorted(by_body, key=lambda b: -by_body[b])
-    top = bodies_sorted[0]
-    # a segmented (rigid-finite-element) structure: several bodies make one carbody
-    for gname, members in structures.items():
-        if len(members) >= 2:
-            share = sum(by_body.get(m, 0.0) for m in members)
-            if share >= 0.6:
-                return _structure_label(gname, members, by_dof, shape, positions)
-    by_body = merge_structures(by_body, structures)
-    bodies_sorted = sorted(by_body, key=lambda b: -by_body[b])
-    top = bodies_sorted[0]
-    if by_body[top] >= 0.6 or len(bodies_sorted) == 1:
-        return f"{top} {_body_motion(top, by_dof, shape, positions)}"
-    partners = [b for b in bodies_sorted if by_body[b] >= 0.15] or bodies_sorted[:4]
-    d_top = max(by_dir, key=by_dir.get)
-    words = DIRECTION_WORDS[d_top]
-    family = _family(partners, list(by_body))
-    if family is not None and by_dir[d_top] >= 0.5:
-        # like bodies (wheelset_1 … wheelset_4) moving together: name the family and give the
-        # phase of each member, in their numbering order
-        name, members = family
-        signs = []
-        for b in members:
-            v = shape.get(f"{b}.{d_top}", 0)
-            ref = shape.get(f"{members[0]}.{d_top}", 0) if abs(shape.get(
-                f"{members[0]}.{d_top}", 0)) > 0 else v
-            share = by_body.get(b, 0.0)
-            mark = "0" if share < 0.02 or abs(v) == 0 else ("+" if np.real(v * np.conj(ref)) > 0
-                                                           else "−")
-            signs.append(f"{_GROUP_RE.match(b).group(2)}{mark}")
-        return f"{name}s {words} ({' '.join(signs)})"
-    more = [f"+{len(partners) - 3}"] if len(partners) > 3 else []
-    partners = natural_order(partners[:3]) + more
-    phase = ""
-    if len(partners) == 2:
-        a = shape.get(f"{partners[0]}.{d_top}", 0)
-        b = shape.get(f"{partners[1]}.{d_top}", 0)
-        if abs(a) > 0 and abs(b) > 0:
-            phase = " in phase" if np.real(a * np.conj(b)) > 0 else " in antiphase"
-    if by_dir[d_top] < 0.5:
-        if top in structures:
-            return f"{_structure_label(top, structures[top], by_dof, shape, positions)} (coupled)"
-        return f"{top} {_body_motion(top, by_dof, shape, positions)} (coupled)"
-    return f"{', '.join(partners)} {words}{phase}"
+def _families(names: list[str]) -> dict[str, list[str]]:
+    """Numbered bodies by family, each family's members in number order (stable)."""
+    out: dict[str, list[str]] = {}
+    for b in names:
+        g = _group_of(b)
+        if g is not None:
+            out.setdefault(g[0], []).append(b)
+    for members in out.values():
+        members.sort(key=lambda b: _group_of(b)[1])
+    return out
 
 
 _GROUP_RE = re.compile(r"^(.*?)_?(\d+)$")
@@ -462,29 +647,30 @@ def natural_order(names: list[str]) -> list[str]:
     return sorted(names, key=key)
 
 
-def _family(partners: list[str], bodies: list[str]):
+def _family(partners: list[str], families: dict[str, list[str]]):
     """``("wheelset", [wheelset_1, …])`` when three or more partners are numbered members of
-    one family of bodies (all members listed, in number order), else ``None``."""
+    one family of bodies (all members listed, in number order; ``families`` from
+    :func:`_families`), else ``None``."""
     if len(partners) < 3:
         return None
     keys = {(_group_of(b)[0] if _group_of(b) else None) for b in partners}
     if len(keys) != 1 or None in keys:
         return None
     (key,) = keys
-    members = [b for b in bodies if _group_of(b) and _group_of(b)[0] == key]
-    members.sort(key=lambda b: _group_of(b)[1])
-    return key, members
+    return key, families[key]
 
 
-def _body_motion(body: str, by_dof, shape, positions) -> str:
-    own = {d: by_dof.get(f"{body}.{d}", 0.0) for d in DIRECTION_WORDS}
+def _body_motion(body: str, share, value) -> str:
+    """The motion of one body from its own shares per direction (``share(dof)``) and, for
+    sway, the roll centre from its shape (``value(dof)``)."""
+    own = {d: share(f"{body}.{d}") for d in DIRECTION_WORDS}
     tot = sum(own.values()) or 1.0
     y, rx = own["y"] / tot, own["rx"] / tot
     if y >= 0.15 and rx >= 0.15:
         # roll centre height above the CoG: u_y(h) = y − h·rx vanishes at h = y / rx.
         # Lower sway rolls about a centre below the CoG, upper sway about one above it
         # (Iwnicki (ed.), Handbook of Railway Vehicle Dynamics, CRC 2006, ch. 10).
-        sy, srx = shape.get(f"{body}.y", 0), shape.get(f"{body}.rx", 0)
+        sy, srx = value(f"{body}.y"), value(f"{body}.rx")
         if abs(srx) > 0:
             h = float(np.real(sy / srx))
             return "lower sway" if h < 0 else "upper sway"
@@ -494,21 +680,21 @@ def _body_motion(body: str, by_dof, shape, positions) -> str:
     return f"{DIRECTION_WORDS[top[0]]}/{DIRECTION_WORDS[top[1]]}"
 
 
-def _structure_label(name, members, by_dof, shape, positions) -> str:
+def _structure_label(name, members, share_of, value, positions) -> str:
     """Label a mode of a segmented structure from the segments' translations and roll.
 
     The segments' own pitch and yaw rotations belong to bending, so they do not choose the
     direction; a motion linear along x is rigid (bounce/pitch, lateral/yaw, sway), anything
     else is bending (order from the number of nodes of a free–free beam) or torsion.
     """
-    share = {d: sum(by_dof.get(f"{m}.{d}", 0.0) for m in members) for d in ("x", "y", "z", "rx")}
+    share = {d: sum(share_of(f"{m}.{d}") for m in members) for d in ("x", "y", "z", "rx")}
     d_top = max(share, key=share.get)
     xs = np.array([positions[m][0] for m in members])
     order = np.argsort(xs)
     xs = xs[order]
 
     def values(d):
-        return np.array([shape.get(f"{members[i]}.{d}", 0) for i in order])
+        return np.array([value(f"{members[i]}.{d}") for i in order])
 
     if d_top in ("z", "y"):
         vals = values(d_top)

@@ -123,19 +123,29 @@ def rigid_body_count(system: StateSpace) -> RigidBodyCount:
     M, B, K = red.mass, red.damping, red.stiffness
     m = M.shape[0]
     L = np.linalg.cholesky(0.5 * (M + M.T))
-    Ks = sla.solve_triangular(L, sla.solve_triangular(L, K.T, lower=True).T, lower=True)
-    Bs = sla.solve_triangular(L, sla.solve_triangular(L, B.T, lower=True).T, lower=True)
+
+    def scaled(X):                                     # L⁻¹ X L⁻ᵀ
+        return sla.solve_triangular(L, sla.solve_triangular(L, X.T, lower=True,
+                                                            check_finite=False).T,
+                                    lower=True, check_finite=False)
+
+    Ks = scaled(K)
     # Jacobi scaling (unit diagonal): decoupled or weakly coupled parts of very different
     # stiffness no longer hide each other below eps × the stiffest (a zero diagonal of a
     # positive semi-definite K is a zero row: scale 1)
     dk = np.abs(np.diag(Ks))
     dk = 1.0 / np.sqrt(np.where(dk > 0, dk, 1.0))
     Kh = dk[:, None] * Ks * dk[None, :]
-    Bh = dk[:, None] * Bs * dk[None, :]
-    U, sk, Vt = np.linalg.svd(Kh)
+    # the singular values alone first (half the cost of the full SVD); the null bases only
+    # when there is a null space
+    sk = np.linalg.svd(Kh, compute_uv=False)
     r = _rank_deficiency(sk, m, float(sk[0]) if sk.size else 0.0)
     d = 0
     if r:
+        U, sk, Vt = np.linalg.svd(Kh)
+        r = _rank_deficiency(sk, m, float(sk[0]) if sk.size else 0.0)
+    if r:
+        Bh = dk[:, None] * scaled(B) * dk[None, :]
         Z = Vt[m - r:].T            # right null basis of K̂
         W = U[:, m - r:]            # left null basis
         sb = np.linalg.svd(W.T @ Bh @ Z, compute_uv=False)
@@ -173,16 +183,32 @@ def eigenvalue_condition(A: np.ndarray, left: np.ndarray, right: np.ndarray,
     """
     if A.size == 0:
         return np.zeros(0), 0.0
-    Ab, T = sla.matrix_balance(A, permute=True, scale=True)
-    rows = np.argmax(T != 0, axis=0)        # T = P D: one entry per column
-    s = T[rows, np.arange(T.shape[1])]
-    x = right[rows] / s[:, None]            # D⁻¹ Pᵀ x
-    y = left[rows] * s[:, None]             # (yᴴ T)ᴴ
-    dots = np.abs(np.einsum("ik,ik->k", np.conj(y), x))
-    norms = np.linalg.norm(x, axis=0) * np.linalg.norm(y, axis=0)
+    # A_b = T⁻¹ A T with T = P D: column j of T holds s_j in row perm_j.  The balanced vectors
+    # are x = T⁻¹ right and y = Tᴴ left, so ‖x_k‖² = Σ_i |right_ik|² / d_i² and ‖y_k‖² =
+    # Σ_i |left_ik|² d_i² with d_(perm_j) = s_j, and yᴴ x = leftᴴ right (T cancels): three
+    # weighted column sums over the vectors as they are, O(n²), no scaled copies
+    Ab, (s, perm) = sla.matrix_balance(A, permute=True, scale=True, separate=True)
+    d2 = np.empty(A.shape[0])
+    d2[perm] = np.asarray(s, dtype=float) ** 2
+    xx = _weighted_square_sums(right, 1.0 / d2)
+    yy = _weighted_square_sums(left, d2)
+    dots = np.abs(np.einsum("ik,ik->k", left.real, right.real)
+                  + np.einsum("ik,ik->k", left.imag, right.imag)
+                  + 1j * (np.einsum("ik,ik->k", left.real, right.imag)
+                          - np.einsum("ik,ik->k", left.imag, right.real)))
+    norms = np.sqrt(xx * yy)
     with np.errstate(divide="ignore", invalid="ignore"):
         kappa = np.where(dots > 0, norms / np.where(dots > 0, dots, 1.0), np.inf)
     return kappa, float(np.linalg.norm(Ab))
+
+
+def _weighted_square_sums(V: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``Σ_i w_i |V_ik|²`` for every column k of a real or complex V."""
+    V = np.asarray(V)
+    if np.iscomplexobj(V):
+        return (np.einsum("ik,ik,i->k", V.real, V.real, w)
+                + np.einsum("ik,ik,i->k", V.imag, V.imag, w))
+    return np.einsum("ik,ik,i->k", V, V, w)
 
 
 def zero_tolerance(A: np.ndarray, left: np.ndarray, right: np.ndarray) -> np.ndarray:
