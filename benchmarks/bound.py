@@ -3,6 +3,8 @@ elements, 4 force inputs, 6 acceleration outputs, 2 000 frequencies 0.1–60 Hz)
 automatic frequency response and modal_analysis against the bound they cannot beat, one
 ``numpy.linalg.eig`` (eigenvalues and right vectors) plus the GEMM of the modal sum
 ``(C V) diag(1/(s − λ)) (V⁻¹ B)`` over all frequencies, and against python-control + slycot.
+The geev call with left and right vectors that both railrig routes make is timed as well (the
+part of their cost that is the eigendecomposition itself).
 
 Medians of ``--repeat`` runs (default 3), every measurement interleaved with the others so
 that a change of the machine's load affects all alike; the load average is printed.
@@ -24,7 +26,7 @@ import numpy as np
 from models import random_bodies
 
 import railrig
-from railrig.analysis.frequency import frequency_response
+from railrig.analysis.frequency import eig_left_right, frequency_response
 from railrig.analysis.modal import modal_analysis
 
 
@@ -50,7 +52,9 @@ def main() -> None:
         return G @ K
 
     ct = control.ss(A, B, C, sys_.D)
-    runs = {"eig": lambda: np.linalg.eig(A), "eig + solve + GEMM (bound)": bound,
+    runs = {"eig": lambda: np.linalg.eig(A),
+            "geev with left and right vectors": lambda: eig_left_right(A),
+            "eig + solve + GEMM (bound)": bound,
             "railrig frequency_response (auto)": lambda: frequency_response(sys_, f),
             "railrig modal_analysis": lambda: modal_analysis(sys_),
             "python-control frequency_response": lambda: ct.frequency_response(2 * np.pi * f)}
@@ -84,6 +88,9 @@ def main() -> None:
     print("  goals:")
     for what, goal, met in goals:
         print(f"    {what:52s} goal {goal:8s} {'met' if met else 'NOT MET'}")
+    geev = med["geev with left and right vectors"]
+    print(f"  besides geev (left and right vectors): frequency_response {t_frf - geev:.3f} s, "
+          f"modal_analysis {med['railrig modal_analysis'] - geev:.3f} s")
     print(f"  load average {os.getloadavg()[0]:.1f} at the end; BLAS threads "
           f"{os.environ.get('OPENBLAS_NUM_THREADS', os.environ.get('OMP_NUM_THREADS', 'unset'))}")
 
