@@ -88,9 +88,13 @@ def main() -> None:
     print("  goals:")
     for what, goal, met in goals:
         print(f"    {what:52s} goal {goal:8s} {'met' if met else 'NOT MET'}")
-    geev = med["geev with left and right vectors"]
-    print(f"  besides geev (left and right vectors): frequency_response {t_frf - geev:.3f} s, "
-          f"modal_analysis {med['railrig modal_analysis'] - geev:.3f} s")
+    # the shortest runs: a run is only ever slowed down by the machine's other work, and the
+    # difference of two medians taken under load can come out negative
+    best = {k: float(np.min(v)) for k, v in times.items()}
+    geev = best["geev with left and right vectors"]
+    print(f"  besides geev (left and right vectors; shortest runs): frequency_response "
+          f"{best['railrig frequency_response (auto)'] - geev:.3f} s, modal_analysis "
+          f"{best['railrig modal_analysis'] - geev:.3f} s")
     print(f"  load average {os.getloadavg()[0]:.1f} at the end; BLAS threads "
           f"{os.environ.get('OPENBLAS_NUM_THREADS', os.environ.get('OMP_NUM_THREADS', 'unset'))}")
 
