@@ -352,7 +352,8 @@ def _extended_precision_foh(sys_, U, h):
 def test_hydraulic_stand_against_extended_precision_reference():
     """The servo-hydraulic stand (128 states, |A| up to 4e12, a rigid-body Jordan pair):
     simulate against an extended-precision recursion.  (scipy.signal.lsim on the unbalanced
-    matrices differs from this reference by 2e-5 of the peak; railrig by ~1e-9.)"""
+    matrices differs from this reference by 2e-5 of the peak; railrig differed by 1.2e-9
+    before its modal basis was refined with an extended-precision residual.)"""
     sys_ = railrig.state_space(railrig.load_model("coach-hydraulic-stand"))
     t = np.arange(0.0, 1.5, 0.001)
     rng = np.random.default_rng(3)
@@ -366,18 +367,18 @@ def test_hydraulic_stand_against_extended_precision_reference():
     for u in set(units):
         cols = [k for k, v in enumerate(units) if v == u]
         err = np.abs(ours[:, cols] - ref[:, cols]).max() / peak[cols].max()
-        # the modal route's rounding: n ε κ_max (128 · 2.2e-16 · κ ≤ 1e4 for the modes kept
-        # diagonal) ≈ 3e-10 of the largest output of a unit at most (10x margin: 3e-9);
-        # measured ≤ 4e-11
-        assert err < 3e-9, u
+        # the modal route's rounding after the refined basis: the recursion's float64
+        # arithmetic, n ε ≈ 3e-14 per mode sum times the few-hundred condition of the
+        # modes; measured ≤ 8.4e-12 (Haswell and Prescott kernels), 1e-10 keeps 12x
+        assert err < 1e-10, u
     live = peak > 1e-12 * peak.max()
     own = np.abs(ours - ref).max(axis=0)[live] / peak[live]
-    # per output, relative to its own peak: the same rounding on an output 1/300 of the
-    # largest of its unit (the longitudinal floor acceleration) is ~300 times larger relative
-    # to it: 3e-10 · 300 ≈ 1e-7 at most; measured 1.2e-9, so 2e-8 keeps a 16x margin over the
-    # measurement; the median, rounding level, measured 4.4e-12
-    assert own.max() < 2e-8
-    assert np.median(own) < 1e-10
+    # per output, relative to its own peak: the goal of 1e-9 for every output; measured
+    # 1.3e-11 on the longitudinal floor acceleration (1/300 of the largest acceleration;
+    # 1.2e-9 without the refinement step, so this fails without it), a 75x margin; the
+    # median, rounding level, measured 9e-13
+    assert own.max() < 1e-9
+    assert np.median(own) < 1e-11
 
 
 def test_small_output_keeps_the_mode_it_sees():

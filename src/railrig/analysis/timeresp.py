@@ -48,6 +48,7 @@ from ..equations.statespace import StateSpace, as_system
 from ..errors import AnalysisError, InputError, RailrigWarning, check_labels
 from ..io import atomic_path, atomic_write_text
 from ..model import Model
+from .basis_refinement import refine_block_diagonal
 from .frequency import ModalForm
 from .numerics import balanced, balancing_scale, one_thread
 from .signals import Sampled, Signal
@@ -310,11 +311,16 @@ class ModalRecursion:
         if not form.ok:
             return
         q = form.q
+        # one refinement step of the basis with an extended-precision residual (the
+        # decomposition reproduces A only to ε‖A‖; see basis_refinement)
+        basis = refine_block_diagonal(bal.A, form.lam, form.Vx, form.Wx,
+                                      *((form.T11, form.Sr, form.Sinv_r) if q else ()))
+        self.refinement = basis
         if q:
             # block: ξ = Sinv_r x_b ; modes: z = Wx x_b
-            T11 = form.T11
-            self.Wr = form.Sinv_r
-            self.Cr = bal.C[oo] @ form.Sr
+            T11 = basis.T11
+            self.Wr = basis.Sinv_r
+            self.Cr = bal.C[oo] @ basis.Sr
             ss_r = StateSpace(T11, self.Wr @ bal.B, self.Cr, np.zeros((len(oo), bal.B.shape[1])),
                               tuple(f"r{i}" for i in range(q)), bal.inputs,
                               tuple(bal.outputs[o] for o in oo))
@@ -332,7 +338,7 @@ class ModalRecursion:
                 for j in range(i):
                     M[i, :, j, :] = P[i - 1 - j]
             self.M = M.reshape(L * q, L * q)
-        lamd, Wd, Vd = form.lam, form.Wx, form.Vx        # Vd in balanced state coordinates
+        lamd, Wd, Vd = basis.lam, basis.W, basis.V      # Vd in balanced state coordinates
         self.q = q
         keep = lamd.imag >= 0  # LAPACK returns conjugate pairs with conjugate vectors
         # modes that the inputs cannot excite or the outputs cannot see (symmetry: vertical
