@@ -25,15 +25,18 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import resource
 import time
 
 import control
 import numpy as np
 import scipy.signal as sps
 from models import chain_model, dense, random_bodies, row_error, train_model
+from reference import extended_precision_foh, keep_freed_memory, relative_error, touch
 
 import railrig
 from railrig.analysis.frequency import frequency_response
+from railrig.analysis.numerics import balanced
 from railrig.analysis.timeresp import simulate
 
 
@@ -68,39 +71,69 @@ def cases(sizes):
     return out
 
 
-def time_row(sys_, steps):
-    """(railrig s, faster peer s, railrig's error) for a 10⁶-step FOH response to random sines
-    on every input.
+class Clock:
+    """Wall time and CPU time (user + system, all threads of this process) of a block."""
 
-    The peers are given the balanced realisation ``(S⁻¹AS, S⁻¹B, CS, D)`` (S a diagonal of
-    powers of two, railrig.analysis.numerics.balanced: an exact similarity, the same response):
-    on the unbalanced servo-hydraulic stand (|A| up to 4e12) lsim's matrix exponential loses
-    2e-5 of the peak, which an extended-precision recursion shows (tests/test_timeresp.py);
-    balancing does not change the peers' cost (dense matrices of the same size).  The error is
-    railrig's largest difference from that lsim, per output relative to its peak."""
-    from railrig.analysis.numerics import balanced
+    def __enter__(self):
+        self.r0, self.t0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+        return self
 
+    def __exit__(self, *exc):
+        r1 = resource.getrusage(resource.RUSAGE_SELF)
+        self.wall = time.perf_counter() - self.t0
+        self.cpu = (r1.ru_utime - self.r0.ru_utime) + (r1.ru_stime - self.r0.ru_stime)
+        self.system = r1.ru_stime - self.r0.ru_stime
+
+
+def time_row(sys_, steps, reference_steps):
+    """One time-response row: a 10⁶-step first-order-hold response to random sines on every
+    input by railrig.simulate and by each peer's documented call on the model's own matrices
+    (``scipy.signal.lsim((A, B, C, D), U, t, interp=True)``,
+    ``control.forced_response(control.ss(A, B, C, D), t, U.T)``), and lsim once more on the
+    balanced realisation ``(S⁻¹AS, S⁻¹B, CS, D)`` (S a diagonal of powers of two: an exact
+    similarity, the same response, the same cost — peer_cost.py): on the servo-hydraulic
+    stand (|A| up to 4e12) lsim's matrix exponential of the model's matrices loses 2e-5 of
+    the peak, and the balanced call is what a user would do who knew it.
+
+    Each call's wall and CPU time; each one's error against the extended-precision
+    recursion over the first ``reference_steps`` steps (per output relative to its peak);
+    railrig's largest difference from the balanced lsim over the whole record.  Before each
+    timed call a block of the record's size is written and freed (resident pages, see
+    reference.keep_freed_memory)."""
     t = np.arange(steps) * 1e-3
     rng = np.random.default_rng(3)
     U = np.column_stack([np.sin(2 * np.pi * (0.5 + 10 * rng.random()) * t + rng.random())
                          for _ in sys_.inputs])
     arrays = {name: U[:, j] for j, name in enumerate(sys_.inputs)}
     bal = balanced(sys_)
+    record = steps * (sys_.n_states + 2 * len(sys_.outputs) + 2 * len(sys_.inputs)) * 8
     simulate(sys_, t[:2000], {k: v[:2000] for k, v in arrays.items()})      # warm-up
-    t0 = time.perf_counter()
-    ours = simulate(sys_, t, arrays, method="foh")
-    t_rr = time.perf_counter() - t0
+    sps.lsim((sys_.A, sys_.B, sys_.C, sys_.D), U[:2000], t[:2000], interp=True)
+    control.forced_response(control.ss(sys_.A, sys_.B, sys_.C, sys_.D), t[:2000],
+                            U[:2000].T)
+    row = {}
+    touch(record)
+    with Clock() as c:
+        ours = simulate(sys_, t, arrays, method="foh")
     Y = np.column_stack([ours[o] for o in sys_.outputs])
-    t0 = time.perf_counter()
-    _, y_l, _ = sps.lsim((bal.A, bal.B, bal.C, bal.D), U, t, interp=True)
-    t_l = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    control.forced_response(control.ss(bal.A, bal.B, bal.C, bal.D), t, U.T)
-    t_c = time.perf_counter() - t0
-    peak = np.abs(y_l).max(axis=0)
-    live = peak > 1e-12 * peak.max()
-    err = float(np.max(np.abs(Y[:, live] - y_l[:, live]) / peak[live]))
-    return t_rr, min(t_l, t_c), err
+    row["railrig"] = (c, Y)
+    del ours
+    for peer, s in (("lsim", sys_), ("lsim balanced", bal)):
+        touch(record)
+        with Clock() as c:
+            _, y, _ = sps.lsim((s.A, s.B, s.C, s.D), U, t, interp=True)
+        row[peer] = (c, y.reshape(steps, -1))
+        del y
+    touch(record)
+    with Clock() as c:
+        resp = control.forced_response(control.ss(sys_.A, sys_.B, sys_.C, sys_.D), t, U.T)
+    row["forced_response"] = (c, np.asarray(resp.outputs).reshape(-1, steps).T.copy())
+    del resp
+    k = min(reference_steps, steps)
+    ref = extended_precision_foh(sys_, U[:k], 1e-3)
+    errors = {name: relative_error(y[:k], ref) for name, (_, y) in row.items()}
+    full = relative_error(Y, row["lsim balanced"][1])
+    return {name: c for name, (c, _) in row.items()}, errors, full
 
 
 def main() -> None:
@@ -118,25 +151,37 @@ def main() -> None:
     ap.add_argument("--time-states", type=int, default=130,
                     help="time responses for rows up to this many states (130: the "
                          "coach rows, the hydraulic stand included)")
+    ap.add_argument("--reference-steps", type=int, default=10_000,
+                    help="steps of the extended-precision reference of the time rows")
+    ap.add_argument("--time-only", action="store_true",
+                    help="only the time-response table (no FRF columns)")
     ap.add_argument("--only", default="", help="run only families containing this text")
     args = ap.parse_args()
     sizes = [int(x) for x in args.sizes.split(",") if x]
+    kept = keep_freed_memory()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load average {load:.1f} at start; OMP_NUM_THREADS="
           f"{os.environ.get('OMP_NUM_THREADS', 'unset')}; median of {args.repeat} "
-          f"({args.repeat_large} above 2 000 states)")
-    head = (f"{'family':15} {'model':24} {'states':>6} {'route':>14} {'railrig s':>9} "
-            f"{'p-c s':>8} {'ratio':>6} {'err rr':>8} {'err p-c':>8} | "
-            f"{'sim s':>6} {'peer s':>7} {'ratio':>6} {'err':>7}")
-    print(head)
-    print("-" * len(head))
+          f"({args.repeat_large} above 2 000 states); freed memory kept in the process: "
+          f"{'yes' if kept else 'no (no glibc)'}")
+    rows = []
+    if not args.time_only:
+        head = (f"{'family':15} {'model':24} {'states':>6} {'route':>14} {'railrig s':>9} "
+                f"{'p-c s':>8} {'ratio':>6} {'err rr':>8} {'err p-c':>8}")
+        print(head)
+        print("-" * len(head))
     for family, label, build in cases(sizes):
         if args.only and args.only not in family:
             continue
         sys_ = railrig.state_space(build())
         if not sys_.inputs or not sys_.outputs:
-            print(f"{family:15} {label:24} {sys_.n_states:6d}   (no input/output channels)")
+            if not args.time_only:
+                print(f"{family:15} {label:24} {sys_.n_states:6d}   (no input/output channels)")
+            continue
+        if sys_.n_states <= args.time_states:
+            rows.append((label, sys_))
+        if args.time_only:
             continue
         fam_f = np.geomspace(0.5, 200.0, 2000) if family == "chain" else np.linspace(
             0.1, 60.0, 2000)
@@ -169,14 +214,33 @@ def main() -> None:
         ref = dense(sys_, fam_f[sub])
         e_rr = row_error(ours.values[:, :, sub], ref)
         e_ct = row_error(theirs[:, :, sub], ref)
-        line = (f"{family:15} {label:24} {sys_.n_states:6d} {ours.method:>14} {t_rr:9.3f} "
-                f"{mark}{t_ct:7.2f} {t_ct / t_rr:6.1f} {e_rr:8.1e} {e_ct:8.1e} | ")
-        if sys_.n_states <= args.time_states:
-            t_sim, t_peer, e_sim = time_row(sys_, args.steps)
-            line += f"{t_sim:6.2f} {t_peer:7.2f} {t_peer / t_sim:6.1f} {e_sim:7.1e}"
-        else:
-            line += f"{'':6} {'':7} {'':6} {'':7}"
-        print(line, flush=True)
+        print(f"{family:15} {label:24} {sys_.n_states:6d} {ours.method:>14} {t_rr:9.3f} "
+              f"{mark}{t_ct:7.2f} {t_ct / t_rr:6.1f} {e_rr:8.1e} {e_ct:8.1e}", flush=True)
+    if rows:
+        print(f"\ntime responses: {args.steps} steps of 1 ms, first-order hold, random sines "
+              "on every input; wall s (CPU s of all threads); peers on the model's matrices "
+              "(lsim also on the balanced realisation, 'bal'); ratio = faster peer on the "
+              "model's matrices / railrig, wall (CPU); errors against the extended-precision "
+              f"recursion over the first {args.reference_steps} steps, per output relative "
+              "to its peak; 'rr-bal' railrig against lsim bal over the whole record")
+        head = (f"{'model':22} {'states':>6} {'railrig s':>14} {'lsim s':>14} "
+                f"{'forced_resp s':>14} {'lsim bal s':>14} {'ratio':>11} {'err rr':>8} "
+                f"{'err lsim':>8} {'err f_r':>8} {'err bal':>8} {'rr-bal':>8}")
+        print(head)
+        print("-" * len(head))
+    for label, sys_ in rows:
+        clocks, err, full = time_row(sys_, args.steps, args.reference_steps)
+        peer = min(("lsim", "forced_response"), key=lambda k: clocks[k].wall)
+        cell = {k: f"{c.wall:6.2f} ({c.cpu:5.2f})" for k, c in clocks.items()}
+        ratio = (f"{clocks[peer].wall / clocks['railrig'].wall:4.1f} "
+                 f"({clocks[peer].cpu / clocks['railrig'].cpu:4.1f})")
+        print(f"{label:22} {sys_.n_states:6d} {cell['railrig']:>14} {cell['lsim']:>14} "
+              f"{cell['forced_response']:>14} {cell['lsim balanced']:>14} {ratio:>11} "
+              f"{err['railrig']:8.1e} {err['lsim']:8.1e} {err['forced_response']:8.1e} "
+              f"{err['lsim balanced']:8.1e} {full:8.1e}", flush=True)
+        system = max(c.system for c in clocks.values())
+        if system > max(0.05, 0.1 * min(c.cpu for c in clocks.values())):
+            print(f"{'':29}(kernel time up to {system:.2f} s in a call: memory first touch)")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"load average {load:.1f} at the end")
 
