@@ -228,6 +228,11 @@ def main() -> None:
                 f"{'err lsim':>8} {'err f_r':>8} {'err bal':>8} {'rr-bal':>8}")
         print(head)
         print("-" * len(head))
+    if rows:
+        # the heap grown once to twice the largest record, so that later records reuse
+        # resident pages (reference.keep_freed_memory)
+        touch(2 * max(args.steps * (s.n_states + 2 * len(s.outputs) + 2 * len(s.inputs)) * 8
+                      for _, s in rows))
     for label, sys_ in rows:
         clocks, err, full = time_row(sys_, args.steps, args.reference_steps)
         peer = min(("lsim", "forced_response"), key=lambda k: clocks[k].wall)

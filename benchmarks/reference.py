@@ -9,8 +9,9 @@
     3–49, scaling and squaring).  Neither an eigendecomposition nor scipy's ``expm`` is used,
     so it is independent of railrig's modal route and of the peers.
 ``keep_freed_memory``
-    glibc ``mallopt``: no ``mmap`` for large blocks and no trimming of the heap, so memory a
-    call frees stays with the process and the next call's record reuses resident pages.  On
+    glibc's malloc without ``mmap`` for large blocks and without trimming of the heap
+    (``MALLOC_MMAP_MAX_=0``, ``MALLOC_TRIM_THRESHOLD_``), so memory a call frees stays with
+    the process and the next call's record reuses resident pages.  On
     the shared virtual machine free memory is handed back to the host within seconds (free
     page reporting) and its next first touch costs kernel and host time — several seconds
     per gigabyte, varying with what ran before (``benchmarks/peer_cost.py`` measures it) —
@@ -19,8 +20,9 @@
 
 from __future__ import annotations
 
-import ctypes
 import ctypes.util
+import os
+import sys
 
 import numpy as np
 
@@ -67,18 +69,21 @@ def relative_error(Y: np.ndarray, ref: np.ndarray) -> float:
 
 
 def keep_freed_memory() -> bool:
-    """Set glibc's M_MMAP_MAX = 0 and M_TRIM_THRESHOLD = 2³¹ − 1 (see the module); False
-    where there is no glibc."""
-    name = ctypes.util.find_library("c")
-    if not name:
+    """Make glibc keep freed memory in the process (see the module): no ``mmap`` for large
+    blocks and a trim threshold of 10¹² bytes, set through the environment variables
+    ``MALLOC_MMAP_MAX_`` and ``MALLOC_TRIM_THRESHOLD_`` (sizes beyond 2³¹ − 1, which
+    ``mallopt`` cannot take), by starting the script once more with them when they are not
+    set.  Returns whether they are in effect (False on systems without glibc)."""
+    if not ctypes.util.find_library("c") or not sys.platform.startswith("linux"):
         return False
-    try:
-        libc = ctypes.CDLL(name)
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):
-        return False
-    M_TRIM_THRESHOLD, M_MMAP_MAX = -1, -4          # glibc malloc.h
-    return bool(mallopt(M_MMAP_MAX, 0)) and bool(mallopt(M_TRIM_THRESHOLD, 2 ** 31 - 1))
+    want = {"MALLOC_MMAP_MAX_": "0", "MALLOC_TRIM_THRESHOLD_": str(10 ** 12)}
+    if all(os.environ.get(k) == v for k, v in want.items()):
+        return True
+    if os.environ.get("RAILRIG_BENCH_REEXEC"):
+        return False                     # set once already and still not in effect
+    os.execve(sys.executable, [sys.executable, *sys.argv],
+              {**os.environ, **want, "RAILRIG_BENCH_REEXEC": "1"})
+    return False  # pragma: no cover - execve does not return
 
 
 def touch(nbytes: int) -> None:

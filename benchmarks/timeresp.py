@@ -8,7 +8,10 @@ track profile at 30 m/s would reach them (so every input is active), all outputs
 Reported: wall time of each (railrig with the same sampled input record as the peers, and
 with the signals evaluated inside the run), the ratio to the faster peer, and the maximum
 difference of the excited outputs, per output relative to its peak.  ``--steps`` shortens
-the record (the peers' cost is linear in it).
+the record (the peers' cost is linear in it).  Freed memory is kept in the process and a
+block of the record's size is written before each timed call (reference.keep_freed_memory:
+on the shared virtual machine the first touch of memory handed back to the host costs
+seconds per gigabyte, which would otherwise fall on whichever call allocates next).
 
 Run: ``.venv/bin/python benchmarks/timeresp.py [--steps N]``.
 """
@@ -21,6 +24,7 @@ import time
 import control
 import numpy as np
 import scipy.signal as sps
+from reference import keep_freed_memory, touch
 
 import railrig
 from railrig.analysis.signals import Chirp
@@ -48,6 +52,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=1_000_000)
     ap.add_argument("--dt", type=float, default=1e-3)
     args = ap.parse_args()
+    keep_freed_memory()
     model = railrig.load_model("coach-on-stand")
     sys_ = railrig.state_space(model)
     n, dt = args.steps, args.dt
@@ -56,6 +61,7 @@ def main() -> None:
     delays = track_delays(model, 30.0)
     signals = {name: base.delayed(delays[name]) for name in sys_.inputs}
     U = np.column_stack([signals[name](t) for name in sys_.inputs])
+    record = n * (sys_.n_states + 2 * len(sys_.outputs) + 2 * len(sys_.inputs)) * 8
 
     # warm-up of all three on a short record (first-call imports and allocations)
     short = slice(0, 2000)
@@ -65,15 +71,18 @@ def main() -> None:
 
     # the same sampled input record as the peers get (apples to apples) ...
     arrays = {name: U[:, j] for j, name in enumerate(sys_.inputs)}
+    touch(record)
     t0 = time.perf_counter()
     ours = simulate(sys_, t, arrays)
     t_rr = time.perf_counter() - t0
     Y = np.column_stack([ours[o] for o in sys_.outputs])
     # ... and the signals themselves, evaluated chunk by chunk inside the run
+    touch(record)
     t0 = time.perf_counter()
     simulate(sys_, t, signals)
     t_sig = time.perf_counter() - t0
 
+    touch(record)
     t0 = time.perf_counter()
     peak = None
     for part in simulate_stream(sys_, dt, n, signals):
@@ -81,10 +90,12 @@ def main() -> None:
         peak = m if peak is None else np.maximum(peak, m)
     t_stream = time.perf_counter() - t0
 
+    touch(record)
     t0 = time.perf_counter()
     _, y_lsim, _ = sps.lsim((sys_.A, sys_.B, sys_.C, sys_.D), U, t, interp=True)
     t_lsim = time.perf_counter() - t0
 
+    touch(record)
     t0 = time.perf_counter()
     resp = control.forced_response(control.ss(sys_.A, sys_.B, sys_.C, sys_.D), t, U.T)
     t_ct = time.perf_counter() - t0
