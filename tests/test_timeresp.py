@@ -407,7 +407,7 @@ def test_small_output_keeps_the_mode_it_sees():
 def test_output_thread_gives_the_same_record(monkeypatch, name):
     """The output stage in a second thread (two chunks in flight) and inline: the same
     operations on the same operands, so the records must be identical bit for bit, over
-    several chunks (40 000 samples, chunks of 16 384) with D feed-through and the split-off
+    several chunks (40 000 samples, chunks of 4 096) with D feed-through and the split-off
     rigid-body block."""
     import railrig.analysis.timeresp as tr
 

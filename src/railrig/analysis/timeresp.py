@@ -64,7 +64,11 @@ __all__ = [
 OUTPUT_THREAD = (os.cpu_count() or 1) > 1 and os.environ.get("RAILRIG_SIMULATE_THREADS",
                                                               "") != "1"
 MODAL_COND_LIMIT = 1.0e6  # cond(V) above which the dense recursion is used (see frequency.py)
-_CHUNK = 1 << 14  # samples per chunk: the scan arrays stay cache-sized (measured 1.6x vs 2^16)
+# samples per chunk: the scan arrays (chunk × modes, complex) stay near the 2 MB L2 cache;
+# CPU time of 3·10⁵ steps, median of 5: 2^12 0.77 s against 2^14 0.98 s on the hydraulic
+# stand (65 modes), 0.26 against 0.34 s on the coach, 0.22 against 0.31 s on a 100-state
+# chain; 2^10–2^11 no better (per-chunk overhead); 2^14 was 1.6x faster than 2^16
+_CHUNK = 1 << 12
 
 
 @dataclass(frozen=True, eq=False)
