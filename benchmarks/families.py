@@ -12,12 +12,19 @@ states python-control is timed at ``--peer-frequencies`` and twice as many frequ
 extrapolated linearly to the grid, marked ``~``), ratio,
 and the largest difference of each from a dense LU solve of ``(sI − A) X = B`` at 20
 frequencies spread over the grid (per output, relative to that output's largest |H|).
-Time-response columns (rows up to ``--time-states`` states): 10⁶ steps of 1 ms (``--steps``) by
-``railrig.simulate`` (first-order hold) against ``control.forced_response`` and
-``scipy.signal.lsim`` (both first-order hold), the ratio to the faster peer and railrig's
-largest difference from lsim relative to each output's peak.
+Time-response table (rows up to ``--time-states`` states; ``--time-only`` prints only it):
+10⁶ steps of 1 ms (``--steps``) by ``railrig.simulate`` (first-order hold) against each
+peer's documented call on the model's own matrices, ``scipy.signal.lsim`` (``interp=True``)
+and ``control.forced_response``, and lsim once more on the balanced realisation (see
+:func:`time_row`); wall and CPU time of each, the ratio to the faster peer, and every route's
+error against an extended-precision recursion (benchmarks/reference.py) over the first
+``--reference-steps`` steps.  The script restarts itself once so that glibc keeps freed
+memory in the process (reference.keep_freed_memory: on the shared virtual machine the first
+touch of memory returned to the host costs seconds per gigabyte, measured by
+benchmarks/peer_cost.py).
 
-Run: ``.venv/bin/python benchmarks/families.py [--sizes 100,1000,3000] [--repeat 3]``.
+Run: ``.venv/bin/python benchmarks/families.py [--sizes 100,1000,3000] [--repeat 3]
+[--time-only]``.
 """
 
 from __future__ import annotations
