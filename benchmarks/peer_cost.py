@@ -18,7 +18,8 @@ gave the peers:
 5. **the peers' call at ``--full-steps`` steps** on one model, with the memory fresh (as the
    family table had it) and pre-touched just before the call, wall / user / system time.
 
-Run: ``.venv/bin/python benchmarks/peer_cost.py [--steps 20000] [--full-steps 1000000]``.
+Run: ``.venv/bin/python benchmarks/peer_cost.py [--steps 20000] [--full-steps 1000000]
+[--keep-memory]``.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.signal as sps
 from models import chain_model, random_bodies
+from reference import keep_freed_memory
 
 import railrig
 from railrig.analysis.numerics import balanced
@@ -101,7 +103,12 @@ def main() -> None:
                     help="steps of the peers' calls in part 5 (0: skip part 5)")
     ap.add_argument("--idle", type=float, default=6.0, help="idle pause of part 4, s")
     ap.add_argument("--model", default="chain-50", help="model of part 5")
+    ap.add_argument("--keep-memory", action="store_true",
+                    help="run with glibc keeping freed memory in the process (as "
+                         "families.py does; reference.keep_freed_memory)")
     args = ap.parse_args()
+    if args.keep_memory:
+        keep_freed_memory()
     load = os.getloadavg()[0]
     print(f"load average {load:.1f}; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}")
     print("\n1-3. subnormals, density, expm and lsim's loop per step (CPU time, record "
