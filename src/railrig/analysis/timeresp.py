@@ -48,6 +48,7 @@ from ..equations.statespace import StateSpace, as_system
 from ..errors import AnalysisError, InputError, RailrigWarning, check_labels
 from ..io import atomic_path, atomic_write_text
 from ..model import Model
+from .basis_refinement import refine_block_diagonal
 from .frequency import ModalForm
 from .numerics import balanced, balancing_scale, one_thread
 from .signals import Sampled, Signal
@@ -63,7 +64,11 @@ __all__ = [
 OUTPUT_THREAD = (os.cpu_count() or 1) > 1 and os.environ.get("RAILRIG_SIMULATE_THREADS",
                                                               "") != "1"
 MODAL_COND_LIMIT = 1.0e6  # cond(V) above which the dense recursion is used (see frequency.py)
-_CHUNK = 1 << 14  # samples per chunk: the scan arrays stay cache-sized (measured 1.6x vs 2^16)
+# samples per chunk: the scan arrays (chunk × modes, complex) stay near the 2 MB L2 cache;
+# CPU time of 3·10⁵ steps, median of 5: 2^12 0.77 s against 2^14 0.98 s on the hydraulic
+# stand (65 modes), 0.26 against 0.34 s on the coach, 0.22 against 0.31 s on a 100-state
+# chain; 2^10–2^11 no better (per-chunk overhead); 2^14 was 1.6x faster than 2^16
+_CHUNK = 1 << 12
 
 
 @dataclass(frozen=True, eq=False)
@@ -310,11 +315,16 @@ class ModalRecursion:
         if not form.ok:
             return
         q = form.q
+        # one refinement step of the basis with an extended-precision residual (the
+        # decomposition reproduces A only to ε‖A‖; see basis_refinement)
+        basis = refine_block_diagonal(bal.A, form.lam, form.Vx, form.Wx,
+                                      *((form.T11, form.Sr, form.Sinv_r) if q else ()))
+        self.refinement = basis
         if q:
             # block: ξ = Sinv_r x_b ; modes: z = Wx x_b
-            T11 = form.T11
-            self.Wr = form.Sinv_r
-            self.Cr = bal.C[oo] @ form.Sr
+            T11 = basis.T11
+            self.Wr = basis.Sinv_r
+            self.Cr = bal.C[oo] @ basis.Sr
             ss_r = StateSpace(T11, self.Wr @ bal.B, self.Cr, np.zeros((len(oo), bal.B.shape[1])),
                               tuple(f"r{i}" for i in range(q)), bal.inputs,
                               tuple(bal.outputs[o] for o in oo))
@@ -332,7 +342,7 @@ class ModalRecursion:
                 for j in range(i):
                     M[i, :, j, :] = P[i - 1 - j]
             self.M = M.reshape(L * q, L * q)
-        lamd, Wd, Vd = form.lam, form.Wx, form.Vx        # Vd in balanced state coordinates
+        lamd, Wd, Vd = basis.lam, basis.W, basis.V      # Vd in balanced state coordinates
         self.q = q
         keep = lamd.imag >= 0  # LAPACK returns conjugate pairs with conjugate vectors
         # modes that the inputs cannot excite or the outputs cannot see (symmetry: vertical
