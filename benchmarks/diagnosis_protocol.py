@@ -6,12 +6,13 @@ with `railrig dataset`, then prints `railrig evaluate` for each pair.
     python benchmarks/diagnosis_protocol.py [DIR] [--drive random|track]
 
 ``--drive random`` (the recommended diagnostic test, the default): every actuator driven by
-its own uncorrelated band-limited noise, FRF features.  The training sets are exact features
-plus the coherence error model and the error floor measured by `--check-channels 4` on
-simulated healthy tests; every held-out set is features of full simulated 120-s random tests
-(`--features recorded`), so the diagnosers are scored on recordings they never saw, made with
-other seeds and scatter.  228 simulated tests (about 1.5 s of one core each) and 1120 exact
-cases (about 0.3 s each), then the two evaluations.
+its own uncorrelated band-limited noise, FRF features.  Every set, the training sets
+included, is features of full simulated 120-s random tests (`--features recorded`, the
+processing of diagnosis time), the training sets with the same kinds and sizes of scatter as
+the held-out sets but their own seeds, so the diagnosers are scored on recordings they never
+saw.  1348 simulated tests (about 1 s of one core each), then the two evaluations.
+``--heldout-seed 201`` builds and scores a second, differently seeded held-out family
+against the same training sets.
 
 ``--drive track``: the track-replay test with band-energy features, every set from simulated
 120-s tests (about 1200 simulated tests: 30-60 minutes on one core).
@@ -25,10 +26,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-TRAIN_SCATTER = ["--tolerance", "0.03", "--damper-tolerance", "0.05", "--damper-drift=-0.1:0.1",
-                 "--gain-error", "0.02"]
+# the training set draws the fleet's variability like the held-out sets do (other seeds):
+# tolerance classes of every element, damper drift, sensor gain errors, payload, noise
 TEST_SCATTER = ["--tolerance", "0.04", "--damper-tolerance", "0.06",
                 "--damper-drift=-0.15:0.15", "--gain-error", "0.03"]
+TRAIN_SCATTER = {"random": TEST_SCATTER,
+                 "track": ["--tolerance", "0.03", "--damper-tolerance", "0.05",
+                           "--damper-drift=-0.1:0.1", "--gain-error", "0.02"]}
 COMMON = ["--duration", "120", "--no-progress", "--scheduler", "serial"]
 # with the random test the drive is measured: sensors on the driven side of the primary
 # suspension (axleboxes, pistons, the stand's foundation) add little to it and are left out
@@ -59,41 +63,48 @@ def paths(model: str, field: str) -> list[str]:
                             components=(2,))
 
 
-def build(model: str, d: Path, drive: str) -> list[Path]:
+def build(model: str, d: Path, drive: str, base: int = 101) -> list[Path]:
+    """The training set and the held-out sets of seeds ``base``, ``base + 1``, ``base + 2``
+    (the files of the first family, 101, carry no seed in their names)."""
     tag = "" if drive == "track" else "-random"
-    out = {k: d / f"{model}{tag}-{k}.nc" for k in ("train", "dampers", "springs", "doubles")}
+    fam = "" if base == 101 else f"-s{base}"
+    out = {k: d / f"{model}{tag}-{k}{'' if k == 'train' else fam}.nc"
+           for k in ("train", "dampers", "springs", "doubles")}
     if drive == "track":
         train_opts = ["--features", "recorded", "--conditions", "10"]
         test_opts = ["--features", "recorded"]
     else:
-        train_opts = ["--drive", "random", "--features", "exact", "--check-channels", "4",
-                      "--conditions", "16", *EXCLUDE[model]]
+        # trained on simulated recordings, processed like the held-out tests
+        train_opts = ["--drive", "random", "--features", "recorded", "--conditions", "16",
+                      *EXCLUDE[model]]
         test_opts = ["--drive", "random", "--features", "recorded", *EXCLUDE[model]]
     jobs = {
         "train": ["--preset", "vertical-suspension", "--healthy", "3",
-                  "--severities", "0.3:0.8", "--draws", "2", "--seed", "1", *TRAIN_SCATTER],
+                  "--severities", "0.3:0.8", "--draws", "2", "--seed", "1",
+                  *TRAIN_SCATTER[drive]],
         "dampers": ["--candidates", *paths(model, "c"), "--conditions", "5", "--healthy",
-                    "2", "--severities", "0.5", "--seed", "101", *TEST_SCATTER],
+                    "2", "--severities", "0.5", "--seed", str(base), *TEST_SCATTER],
         "springs": ["--candidates", *paths(model, "k"), "--conditions", "5", "--healthy",
-                    "0", "--severities", "0.7", "--seed", "102", *TEST_SCATTER],
+                    "0", "--severities", "0.7", "--seed", str(base + 1), *TEST_SCATTER],
         "doubles": ["--candidates", SINGLE[model], "--conditions", "5", "--healthy",
-                    "0", "--severities", "0.5", "--seed", "103", *TEST_SCATTER,
+                    "0", "--severities", "0.5", "--seed", str(base + 2), *TEST_SCATTER,
                     *[a for p in PAIRS[model] for a in ("--pair", p)]],
     }
     for kind, args in jobs.items():
         if not out[kind].exists():
             extra = train_opts if kind == "train" else test_opts
-            text = railrig("dataset", model, *args, *extra, *COMMON, "--out", str(out[kind]))
-            if kind == "train" and drive == "random":
-                print(text[:text.index("# Data card")].rstrip())  # the channel check
+            railrig("dataset", model, *args, *extra, *COMMON, "-o", str(out[kind]))
     return [out[k] for k in ("train", "dampers", "springs", "doubles")]
 
 
-def main(d: Path, drive: str) -> None:
+def main(d: Path, drive: str, base: int = 101, build_only: bool = False) -> None:
     d.mkdir(parents=True, exist_ok=True)
     for model in PAIRS:
-        train, *tests = build(model, d, drive)
-        plot = d / f"{model}{'' if drive == 'track' else '-random'}-reliability.png"
+        train, *tests = build(model, d, drive, base)
+        if build_only:
+            continue
+        fam = "" if base == 101 else f"-s{base}"
+        plot = d / f"{model}{'' if drive == 'track' else '-random'}{fam}-reliability.png"
         # three networks and three calibration folds keep the run within its budget
         opts = [] if drive == "track" else ["--members", "3", "--folds", "3"]
         print(f"$ railrig evaluate {train.name} " + " ".join(f"--test {t.name}" for t in tests)
@@ -110,5 +121,9 @@ if __name__ == "__main__":
                     help="where the datasets are built (reused when present)")
     ap.add_argument("--drive", choices=("random", "track"), default="random",
                     help="the stand test (default random)")
+    ap.add_argument("--heldout-seed", type=int, default=101, metavar="SEED",
+                    help="first seed of the held-out family (default 101; the sets use SEED, "
+                    "SEED+1, SEED+2)")
+    ap.add_argument("--build-only", action="store_true", help="build the sets, do not evaluate")
     ns = ap.parse_args()
-    main(Path(ns.dir), ns.drive)
+    main(Path(ns.dir), ns.drive, ns.heldout_seed, ns.build_only)

@@ -120,6 +120,78 @@ def test_recorded_features_within_the_modelled_error():
     assert abs(float(z.mean())) < 0.5
 
 
+def test_leakage_of_a_lightly_damped_mode_is_in_the_error_model():
+    # a mode of damping ratio 0.005 at 1.59 Hz (half-power width 0.016 Hz, a sixth of the
+    # 0.1-Hz bins): the windowed output spectrum at a bin holds response the windowed drive
+    # spectrum there does not explain, an error of the H1 estimate beside the 1 % sensor
+    # noise.  The sensor-noise-only model puts sd near 4e-4 in the resonance band where the
+    # recorded features miss the exact ones by 0.1-0.4 (z of hundreds); with the leakage
+    # residual in the model z is standard normal.  48 values (8 tests, 6 features): their
+    # mean square has sd sqrt(2/48) = 0.2 if independent, so the bounds [0.6, 1.5] on the rms
+    # are 3.2 and 6 sd away from 1; a model wrong by a factor 2 in sd fails them.  The
+    # independent route is the time simulation and the Welch estimate of the recording.
+    m, k, c = 100.0, 1.0e4, 10.0
+    model = railrig.model_from_dict(base_excited_dof(m, k, c))
+    fs = sdof_set()
+    z = []
+    for seed in range(8):
+        sc = Scenario((), OperatingCondition(noise=0.01, seed=seed))
+        fm = apply_scenario(fs.instrument(model), sc)
+        ex = F.faulted_features(fm, fs, 120.0)
+        rec = F.simulate_faulted_run(fm, fs, duration_s=120.0, seed=seed)
+        z.append((F.features_from_recording(rec, fs).values - ex.values) / ex["sd"].values)
+    z = np.concatenate(z)
+    assert z.size == 48
+    rms = float(np.sqrt(np.mean(z ** 2)))
+    assert 0.6 < rms < 1.5, rms
+    # the residual itself, against a closed form: where the FRF is smooth over the kernel,
+    # R = variance of H under the unit-area kernel = |H'|² m₂ to leading order, with m₂ the
+    # kernel's second moment; by Parseval m₂ = ∫|w'|² dt / (4π² ∫w² dt) = Δf²/3 for the Hann
+    # window w = ½(1 − cos 2πt/T) (∫w'² = π²/(2T), ∫w² = 3T/8).  H' from central
+    # differences of the closed-form FRF (step 1e-4 Hz: truncation 1e-8 relative).  From
+    # 5 Hz up (the mode at 1.59 Hz is 34 bins away) the next Taylor term, ∝ |H''|² Δf⁴, is
+    # below 0.3 % of it (largest found at 5 Hz); 3 % is ten times that.  At the resonance the
+    # residual is of the order of |H_W|² itself (the mode is narrower than the kernel).
+    f = np.arange(1, 101) * 0.1  # the Welch bins up to 10 Hz
+    Hw, leak = R.welch_frf_and_leakage(apply_scenario(fs.instrument(model), Scenario()), fs, f)
+    h = 1.0 / (fs.sampling_rate_hz * fs.oversample)
+
+    def frf(x):
+        w = 2 * np.pi * x
+        return -w ** 2 * (k + 1j * w * c) / (k - m * w ** 2 + 1j * w * c) * np.sinc(x * h) ** 2
+
+    smooth = f >= 5.0
+    slope = (frf(f + 1e-4) - frf(f - 1e-4)) / 2e-4
+    np.testing.assert_allclose(leak[0, 0, smooth], np.abs(slope[smooth]) ** 2 * 0.1 ** 2 / 3,
+                               rtol=3e-2)
+    k_res = int(np.argmax(np.abs(Hw[0, 0])))
+    assert leak[0, 0, k_res] > 0.1 * abs(Hw[0, 0, k_res]) ** 2
+
+
+def test_random_channel_check_passes_the_coach_and_flags_a_miscalibrated_sensor():
+    # the carbody and floor channels of the coach, whose carbody modes are narrower than the
+    # Welch bins, were flagged (rms z 7-11) while the error model knew only sensor noise; with
+    # the leakage residual they pass (measured rms z 0.7-0.8 over 4 tests).  A sensor whose
+    # gain is 1.25 in the recording but 1 in the exact route shifts its log magnitudes by
+    # 0.097, 25-50 times the modelled sd above 2 Hz: flagged.  Threshold 3 (see
+    # channel_check) sits between with a wide margin on both sides.
+    coach = railrig.load_model("coach-on-stand")
+    fs = F.select_channels(F.default_feature_set(coach, test="random"),
+                           include="floor_front|over_bogie_1_L|bogie_1_L_z")
+    assert set(fs.channels) == {"a_floor_front_z", "a_carbody_over_bogie_1_L_z",
+                                "a_bogie_1_L_z"}
+    ok = D.dataset.channel_check(coach, fs, n_runs=2, duration_s=120.0, seed=3)
+    assert bool(ok["reliable"].all()), ok["channel_rms_z"].values
+    bad = D.dataset.channel_check(coach, fs, n_runs=2, duration_s=120.0, seed=3,
+                                  recording_gains={"a_floor_front_z": 1.25})
+    verdict = dict(zip(bad["channel"].values, bad["reliable"].values, strict=True))
+    assert verdict == {"a_floor_front_z": False, "a_carbody_over_bogie_1_L_z": True,
+                       "a_bogie_1_L_z": True}
+    with pytest.raises(railrig.InputError, match="not a channel"):
+        D.dataset.channel_check(coach, fs, n_runs=1, duration_s=20.0,
+                                recording_gains={"a_nowhere": 1.1})
+
+
 def test_recording_without_the_drives_is_refused():
     model = railrig.model_from_dict(base_excited_dof(M, K, C))
     fs = sdof_set()

@@ -88,8 +88,9 @@ def register(sub) -> None:
                    "tests per channel and print the verdict (quantitative reliability check); "
                    "with --drive random it also measures the error floor that the exact "
                    "route adds to the coherence model")
-    p.add_argument("--drop-unreliable", action="store_true",
-                   help="with --check-channels: leave the channels found unreliable out")
+    p.add_argument("--keep-unreliable", action="store_true",
+                   help="with --check-channels: keep the channels the check finds unreliable "
+                   "(by default they are left out of the features)")
     add_result_file_argument(p, "out", "dataset file (.nc/.parquet)", legacy="--out",
                              required=True)
     p.add_argument("--store", metavar="DIR", help="sweep store (makes generation resumable)")
@@ -374,10 +375,12 @@ def cmd_dataset(args) -> int:
 
                 fs = dataclasses.replace(fs, error_floor=tuple(
                     float(v) for v in check["error_floor"].values))
-            if bad and args.drop_unreliable:
+            if bad and not args.keep_unreliable:
                 fs = select_channels(fs, exclude=bad)
                 excluded += bad
-                print("left out: " + ", ".join(bad))
+                print("left out (unreliable; --keep-unreliable keeps them): " + ", ".join(bad))
+            elif bad:
+                print("kept although unreliable (--keep-unreliable): " + ", ".join(bad))
         ds = build_dataset(model, candidates=candidates, n_conditions=args.conditions,
                            severities=severities, per_severity=is_range, healthy=args.healthy,
                            pairs=pairs, feature_set=fs, features=args.features,

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -477,7 +477,8 @@ def channel_check(model: Model, fs: FeatureSet, *, n_runs: int = 3, duration_s: 
                   seed: int = 0, payload_kg: tuple[float, float] = (0.0, 8000.0),
                   speed_m_s: tuple[float, float] = (20.0, 50.0),
                   noise: tuple[float, float] = (0.01, 0.05),
-                  threshold: float = RELIABILITY_THRESHOLD) -> xr.Dataset:
+                  threshold: float = RELIABILITY_THRESHOLD,
+                  recording_gains: Mapping[str, float] | None = None) -> xr.Dataset:
     """How well the exact route plus the modelled test error describes recorded features.
 
     For ``n_runs`` healthy operating conditions (Latin hypercube, no parameter scatter) a full
@@ -489,6 +490,10 @@ def channel_check(model: Model, fs: FeatureSet, *, n_runs: int = 3, duration_s: 
     (default 3): for standard normal ``z`` the mean square of 12 values exceeds 9 with a
     probability below 1e-15 (χ²₁₂ > 108), so a flagged channel has a systematic error, not
     bad luck.
+
+    ``recording_gains`` {channel: gain} multiplies recorded channels only, a calibration
+    error the exact route does not know of (what the check sees of a miscalibrated sensor:
+    a gain ``g`` shifts every log magnitude of the channel by ``log10 g``).
 
     Returns
     -------
@@ -503,15 +508,21 @@ def channel_check(model: Model, fs: FeatureSet, *, n_runs: int = 3, duration_s: 
     conds = sample_conditions(int(n_runs), seed=seed, payload_kg=payload_kg,
                               speed_m_s=speed_m_s, noise=noise, tolerance=0.0)
     inst = fs.instrument(model)
+    gains = dict(recording_gains or {})
+    unknown = sorted(set(gains) - set(fs.channels))
+    if unknown:
+        raise InputError(f"channel_check: recording_gains names {', '.join(unknown)}, not a "
+                         f"channel of the feature set ({', '.join(fs.channels)})")
     if fs.test == "random":
-        return _random_channel_check(inst, fs, conds, duration_s, seed, threshold)
+        return _random_channel_check(inst, fs, conds, duration_s, seed, threshold, gains)
     sd = feature_error_sd(fs, duration_s)
     n_peak = 2 * len(fs.peaks)
     rows = []
     for cond in conds:
         sc = Scenario((), cond)
         fm = apply_scenario(inst, sc)
-        rec = simulate_faulted_run(fm, fs, duration_s=duration_s, seed=case_seed(sc, seed))
+        rec = _regain(simulate_faulted_run(fm, fs, duration_s=duration_s,
+                                           seed=case_seed(sc, seed)), gains)
         x_rec = features_from_recording(rec, fs).values
         x_ex = _exact(inst, sc, fs).values
         scale = sd.copy()
@@ -532,8 +543,15 @@ def channel_check(model: Model, fs: FeatureSet, *, n_runs: int = 3, duration_s: 
                "units": "z in units of the modelled standard deviation"})
 
 
+def _regain(recording: xr.Dataset, gains: Mapping[str, float]) -> xr.Dataset:
+    """``recording`` with the channels of ``gains`` multiplied by their gain."""
+    if not gains:
+        return recording
+    return recording.assign({c: recording[c] * float(g) for c, g in gains.items()})
+
+
 def _random_channel_check(inst: Model, fs: FeatureSet, conds, duration_s: float, seed: int,
-                          threshold: float) -> xr.Dataset:
+                          threshold: float, gains: Mapping[str, float]) -> xr.Dataset:
     """:func:`channel_check` of the random test: ``z = (recorded − exact)/sd`` with ``sd``
     the coherence model of each case (:mod:`railrig.diagnosis.frftest`); a channel's verdict
     is the rms of z over its FRF magnitudes.  Also the *error floor* per feature,
@@ -552,7 +570,8 @@ def _random_channel_check(inst: Model, fs: FeatureSet, conds, duration_s: float,
     for cond in conds:
         sc = Scenario((), cond)
         fm = apply_scenario(inst, sc)
-        rec = simulate_faulted_run(fm, fs, duration_s=duration_s, seed=case_seed(sc, seed))
+        rec = _regain(simulate_faulted_run(fm, fs, duration_s=duration_s,
+                                           seed=case_seed(sc, seed)), gains)
         x_rec = features_from_recording(rec, fs).values
         ex = faulted_features(fm, fs, duration_s)
         d_rows.append(x_rec - ex.values)

@@ -47,9 +47,17 @@ partial coherence of input i (Bendat & Piersol, 4th ed., ch. 9, random errors of
 frequency-response estimates: ``√(1 − γ²)/(|γ| √(2 n_d))`` for one input, the partial coherence
 and ``n_d − q + 1`` for one of q inputs; as in
 :func:`railrig.identification.spectral.frf_magnitude_error`), half of ``E|δH|²`` in
-magnitude and half in phase.  ``n_d`` is Welch's effective number of
-averages with overlap (:func:`railrig.identification.spectral.effective_averages`).  Over the
-M bins of a band the errors of neighbouring bins are correlated by the window: the DFT
+magnitude and half in phase.  Sensor noise is not the only output "noise": where the FRF
+changes over the window's kernel (above all a mode narrower than a bin, as the lightly damped
+carbody modes of a vehicle on its stand), the windowed
+output spectrum at a bin holds response to drive frequencies the windowed drive spectrum at
+that bin does not carry; that part, of spectral density ``R_oj G_uu`` per drive j
+(:func:`welch_frf_and_leakage`, the resolution bias of the coherence, H. Schmidt, J. Sound
+Vib. 101(3), 1985, pp. 347–362), is added to ``G_nn,o``:
+``E|δH_oi|² = (G_nn,o + Σ_j R_oj G_uu) (G_uu⁻¹)_ii / (n_d − q + 1)``.  ``n_d`` is Welch's
+effective number of averages with overlap
+(:func:`railrig.identification.spectral.effective_averages`).  Over the M bins of a band
+the errors of neighbouring bins are correlated by the window: the DFT
 coefficients of a white process at bins ``k`` and ``k + j`` have the correlation
 ``ρ_j = Σ w_n² e^{−i2πjn/N} / Σ w_n²`` (Hann: ``ρ_1 = −2/3``, ``ρ_2 = 1/6``), so the products
 ``N U*`` of the H1 error correlate by ``ρ_j²`` and
@@ -78,6 +86,7 @@ if TYPE_CHECKING:
 
 __all__ = ["RandomDrive", "drive_psd", "band_bins", "frf_feature_names", "frf_band_means",
            "frf_features", "expected_frf", "expected_random_features",
+           "expected_welch_frf", "welch_frf_and_leakage",
            "random_features_from_recording", "simulate_random_run", "window_correlation"]
 
 LOG10E = 1.0 / math.log(10.0)
@@ -251,13 +260,34 @@ def _fine_grid(fm: FaultedModel, fs: FeatureSet, bins: np.ndarray, reach: float
 
 
 def expected_welch_frf(fm: FaultedModel, fs: FeatureSet, bins: np.ndarray) -> np.ndarray:
+    """What the per-bin H1 estimate tends to for long records (see
+    :func:`welch_frf_and_leakage`)."""
+    return welch_frf_and_leakage(fm, fs, bins)[0]
+
+
+def welch_frf_and_leakage(fm: FaultedModel, fs: FeatureSet, bins: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray]:
     """What the per-bin H1 estimate tends to for long records: the cross-spectrum
     ``H(f) G_uu(f)`` and the drive spectrum ``G_uu(f)``, each smoothed by the window's kernel
     around the bin (:func:`hann_kernel`), divided (inputs uncorrelated, so column by column):
     ``H_W(f_k) = ∫ H G_uu K(f − f_k) df / ∫ G_uu K(f − f_k) df``.  This is not the FRF at
     the bin frequency where a lightly damped mode is narrower than the window (a mode of
     damping ratio 0.007 near 1.3 Hz has a half-power width of 0.02 Hz against 0.1 Hz bins):
-    the point value would miss its contribution, the smoothed one keeps it."""
+    the point value would miss its contribution, the smoothed one keeps it.
+
+    Also the *leakage residual* ``R_oi(f_k) = ∫|H|² G_uu K / ∫ G_uu K − |H_W(f_k)|²``
+    (dimensionless, per unit drive spectrum): the part of the output's windowed spectrum at
+    bin k that is not coherent with the drive's windowed spectrum there.  It is the
+    resolution-bias term of the coherence of a windowed estimate (H. Schmidt, J. Sound Vib.
+    101(3), 1985, pp. 347–362: with a kernel wider than a mode, ``γ² < 1`` without any
+    noise); it acts on the H1 estimate like output noise of spectral density
+    ``R_oi G_uu`` (module docstring).
+
+    Returns
+    -------
+    (H_W, R)
+        Both (channel, input, bin); H_W in (m/s²)/m, R in ((m/s²)/m)².
+    """
     n = int(round(fs.segment_s * fs.sampling_rate_hz))
     df = 1.0 / fs.segment_s
     reach = 8 * df  # the Hann kernel 8 bins away is below 1e-6 of its peak
@@ -270,7 +300,10 @@ def expected_welch_frf(fm: FaultedModel, fs: FeatureSet, bins: np.ndarray) -> np
     w[:-1] += np.diff(f) / 2  # trapezoidal weights on the non-uniform grid
     K = hann_kernel(f[None, :] - bins[:, None], n, fs.sampling_rate_hz)
     K = np.where(np.abs(f[None, :] - bins[:, None]) <= reach, K, 0.0) * (G * w)[None, :]
-    return np.einsum("oif,kf->oik", H, K) / K.sum(axis=1)[None, None, :]
+    norm = K.sum(axis=1)[None, None, :]
+    Hw = np.einsum("oif,kf->oik", H, K) / norm
+    power = np.einsum("oif,kf->oik", np.abs(H) ** 2, K) / norm
+    return Hw, np.maximum(power - np.abs(Hw) ** 2, 0.0)
 
 
 def expected_frf(fm: FaultedModel, fs: FeatureSet, frequency: np.ndarray) -> np.ndarray:
@@ -298,7 +331,7 @@ def expected_random_features(fm: FaultedModel, fs: FeatureSet, duration_s: float
     from ..identification.spectral import effective_averages
 
     f = _bins(fs)
-    H = expected_welch_frf(fm, fs, f)
+    H, leak = welch_frf_and_leakage(fm, fs, f)
     inputs = list(fs.drives)
     Hbar = frf_band_means(H, f, fs)
     if not math.isfinite(duration_s):
@@ -321,7 +354,10 @@ def expected_random_features(fm: FaultedModel, fs: FeatureSet, duration_s: float
     q = len(inputs)
     dof = max(n_d - q + 1, 1.0)
     Gu = drive_psd(f, fs.random_drive, rate)  # (F,), the recorded drive: commands, no gain
-    v = Gnn[:, None, None] / (Gu[None, None, :] * dof) * np.ones((1, q, 1))
+    # sensor noise, plus the leakage residual of every drive (all drives have the same
+    # spectrum, so the residual of drive j over the drive spectrum of i is R_oj)
+    v = (Gnn[:, None, None] / Gu[None, None, :] + leak.sum(axis=1)[:, None, :]) / dof \
+        * np.ones((1, q, 1))
     return frf_features(Hbar, fs, _band_var(v, f, fs))
 
 
