@@ -176,6 +176,28 @@ def test_channel_check_flags_the_axlebox_channels(coach):
     assert verdict == {"a_floor_front_z": True, "a_bogie_1_z": True, "a_axlebox_1L_z": False}
 
 
+def test_dataset_leaves_out_the_channels_the_check_flags(tmp_path, capsys):
+    # the same three channels and check as above, through the CLI: by default the flagged
+    # axlebox channel leaves the feature set, --keep-unreliable keeps it
+    keep_three = "^(?!a_floor_front_z$|a_bogie_1_z$|a_axlebox_1L_z$)"
+    common = ["dataset", "coach-on-stand", "--candidates", "elements.secondary_1L.c[2]",
+              "--conditions", "3", "--healthy", "1", "--severities", "0.5", "--seed", "5",
+              "--exclude-channel", keep_three, "--check-channels", "2", "--duration", "200",
+              "--no-progress"]
+    out = tmp_path / "d.nc"
+    assert main([*common, "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "left out (unreliable" in text and "a_axlebox_1L_z" in text
+    card = json.loads(D.load_dataset(out).attrs["data_card"])
+    assert card["feature_set"]["channels"] == ["a_floor_front_z", "a_bogie_1_z"]
+    assert "a_axlebox_1L_z" in card["excluded_channels"]
+    kept = tmp_path / "k.nc"
+    assert main([*common, "--keep-unreliable", "-o", str(kept)]) == 0
+    assert "kept although unreliable" in capsys.readouterr().out
+    card = json.loads(D.load_dataset(kept).attrs["data_card"])
+    assert "a_axlebox_1L_z" in card["feature_set"]["channels"]
+
+
 def test_recorded_features_are_those_of_diagnosis_time(coach, small_set):
     ds = D.build_dataset(coach, candidates=[LEAK], n_conditions=2, healthy=1, seed=4,
                          severities=(0.5,), per_severity=False, feature_set=small_set,

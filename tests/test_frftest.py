@@ -259,12 +259,13 @@ def test_trained_on_one_seed_family_scored_on_another(coach_random):
 
 
 # 30 single-fault/healthy cases of family B, 9 labels (chance 1/9 top-1, 1/3 top-3).
-# Measured: neural 0.900 top-1 / 0.967 top-3; fuzzy 0.567 / 0.767 with the pair penalty
-# fitted on the training set (0.333 / 0.700 with the fixed penalty of 9 σ²). Each bound sits
-# about 3 binomial standard deviations (sqrt(p(1-p)/30): 0.055, 0.033, 0.090, 0.077) below
-# the measured value (on 30 cases these bounds cannot tell the two penalties apart; the
-# held-out protocol in the docs, 70 and 30 damper cases, does: 0.000 → 0.829, 0.100 → 0.933)
-TOP1_BOUND = {"neural": 0.75, "fuzzy": 0.30}
+# Measured with the leakage residual in the error model: neural 0.867 top-1 / 1.000 top-3
+# (0.900 / 0.967 before it); fuzzy 0.567 / 0.767 with the pair penalty fitted on the training
+# set (0.333 / 0.700 with the fixed penalty of 9 σ²). Each bound sits about 3 binomial
+# standard deviations (sqrt(p(1-p)/30): 0.062, 0.033 at p = 0.967, 0.090, 0.077) below the
+# measured value (on 30 cases these bounds cannot tell the two penalties apart; the
+# held-out protocol in the docs, 70 and 30 damper cases, does)
+TOP1_BOUND = {"neural": 0.70, "fuzzy": 0.30}
 TOP3_BOUND = {"neural": 0.85, "fuzzy": 0.53}
 
 
