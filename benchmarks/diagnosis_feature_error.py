@@ -17,7 +17,9 @@ difference ``d = recorded − exact`` of the log10 magnitudes is split into the 
     python benchmarks/diagnosis_feature_error.py [MODEL] [--runs N] [--duration S]
 
 Prints, per channel, the rms of ``d`` (log10) in each band for each variant, the modelled
-standard deviation, and the rms of the channel-common shift.
+standard deviation (sensor noise only, and with the leakage residual of
+``railrig.diagnosis.frftest.welch_frf_and_leakage``), and the rms of the channel-common
+shift.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from railrig.diagnosis.features import (
     select_channels,
     simulate_faulted_run,
 )
+from railrig.diagnosis.frftest import expected_random_features
 
 
 def main(model_name: str, runs: int, duration: float, exclude: str) -> None:
@@ -51,7 +54,7 @@ def main(model_name: str, runs: int, duration: float, exclude: str) -> None:
     variants = {"sensor noise": (1.0, 1.0), "no noise": (0.0, 1.0), "no noise, 4x longer":
                 (0.0, 4.0)}
     d = {v: [] for v in variants}
-    sd = []
+    sd, sd_noise = [], []
     for k, cond in enumerate(conds):
         for v, (noise_scale, length) in variants.items():
             c = dataclasses.replace(cond, noise=cond.noise * noise_scale)
@@ -61,22 +64,25 @@ def main(model_name: str, runs: int, duration: float, exclude: str) -> None:
             d[v].append(features_from_recording(rec, fs).values - ex.values)
             if v == "sensor noise":
                 sd.append(ex["sd"].values)
+                sd_noise.append(expected_random_features(fm, fs, duration * length,
+                                                         leakage=False)["sd"].values)
         print(f"run {k + 1}/{runs} done", flush=True)
-    sd = np.array(sd)
+    sd, sd_noise = np.array(sd), np.array(sd_noise)
     D = {v: np.array(x) for v, x in d.items()}
     bands = [f"{b[0]:g}-{b[1]:g}Hz" for b in fs.bands]
     print(f"\n{model_name}: rms of recorded - exact log10 |H| over {runs} healthy tests of "
-          f"{duration:g} s (4x: {4 * duration:g} s); sd: the modelled error (coherence model)")
+          f"{duration:g} s (4x: {4 * duration:g} s); sd: the modelled error, sensor noise only "
+          "and with the leakage residual")
     print(f"{'channel':30s} {'variant':22s} " + " ".join(f"{b:>9s}" for b in bands)
           + "   common  resid.")
     for c in fs.channels:
         cols = np.array([mag[i] and feature_channel(n) == c for i, n in enumerate(names)])
-        for v, x in [("modelled sd", sd)] + list(D.items()):
+        for v, x in [("sd, noise only", sd_noise), ("sd, with leakage", sd)] + list(D.items()):
             per_band = []
             for b in bands:
                 sel = cols & np.array([n.endswith(b) for n in names])
                 per_band.append(float(np.sqrt(np.mean(x[:, sel] ** 2))))
-            if v == "modelled sd":
+            if v.startswith("sd,"):
                 common = resid = float("nan")
             else:
                 shift = x[:, cols].mean(axis=1, keepdims=True)
@@ -86,7 +92,8 @@ def main(model_name: str, runs: int, duration: float, exclude: str) -> None:
                   + f"  {common:7.4f} {resid:7.4f}")
     print("\nall channels, log10 |H|: rms d (noise) / (no noise) / (no noise, 4x) = "
           + " / ".join(f"{float(np.sqrt(np.mean(D[v][:, mag] ** 2))):.4f}" for v in variants)
-          + f"; modelled sd rms {float(np.sqrt(np.mean(sd[:, mag] ** 2))):.4f}")
+          + f"; modelled sd rms {float(np.sqrt(np.mean(sd_noise[:, mag] ** 2))):.4f} "
+          f"(noise only), {float(np.sqrt(np.mean(sd[:, mag] ** 2))):.4f} (with leakage)")
 
 
 if __name__ == "__main__":

@@ -322,10 +322,11 @@ def expected_frf(fm: FaultedModel, fs: FeatureSet, frequency: np.ndarray) -> np.
     return H * g[:, None, None] * a[None, :, None] * (np.sinc(frequency * h) ** 2)[None, None]
 
 
-def expected_random_features(fm: FaultedModel, fs: FeatureSet, duration_s: float = math.inf
-                             ) -> xr.DataArray:
+def expected_random_features(fm: FaultedModel, fs: FeatureSet, duration_s: float = math.inf,
+                             *, leakage: bool = True) -> xr.DataArray:
     """Exact features of the random test and (coordinate ``sd``) their modelled random error
-    for a record of ``duration_s`` seconds (module docstring)."""
+    for a record of ``duration_s`` seconds (module docstring); ``leakage=False`` leaves the
+    leakage residual out of the error (sensor noise only: to show what it adds)."""
     import scipy.signal
 
     from ..identification.spectral import effective_averages
@@ -356,8 +357,8 @@ def expected_random_features(fm: FaultedModel, fs: FeatureSet, duration_s: float
     Gu = drive_psd(f, fs.random_drive, rate)  # (F,), the recorded drive: commands, no gain
     # sensor noise, plus the leakage residual of every drive (all drives have the same
     # spectrum, so the residual of drive j over the drive spectrum of i is R_oj)
-    v = (Gnn[:, None, None] / Gu[None, None, :] + leak.sum(axis=1)[:, None, :]) / dof \
-        * np.ones((1, q, 1))
+    leak_o = leak.sum(axis=1)[:, None, :] if leakage else 0.0
+    v = (Gnn[:, None, None] / Gu[None, None, :] + leak_o) / dof * np.ones((1, q, 1))
     return frf_features(Hbar, fs, _band_var(v, f, fs))
 
 
