@@ -324,8 +324,9 @@ _NOTES = {
     "random": ("Features are the exact FRF band means of the diagnostic random test (the "
                "model's FRF smoothed by the Welch window kernel) plus a random error of a test "
                "of duration_s seconds: the coherence model of the multiple-input H1 estimate "
-               "per case, and the error floor measured by the channel check when the feature "
-               "set carries one. Operating-condition groups are kept apart by "
+               "per case (sensor noise and the window leakage of modes narrower than a bin), "
+               "and the error floor measured by the channel check when the feature set "
+               "carries one. Operating-condition groups are kept apart by "
                "split_by_condition."),
     "recorded": ("Features are computed from a full simulated stand test of duration_s seconds "
                  "per case (drive synthesis, time simulation, anti-alias filter, decimation, "
