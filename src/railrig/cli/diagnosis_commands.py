@@ -154,6 +154,11 @@ def register(sub) -> None:
                    "distances; default 0.05)")
     p.add_argument("--members", type=int, default=5,
                    help="networks in the neural ensemble (default 5)")
+    p.add_argument("--neural-output", choices=("classes", "elements"), default="classes",
+                   help="neural outputs: 'classes' (a softmax over the training labels; "
+                   "default) or 'elements' (one 'is this element faulty' output per "
+                   "candidate, which names pairs not trained on; train with some --pair "
+                   "double faults)")
     p.add_argument("--fuzzy-inference", choices=("pattern", "rules"), default="pattern",
                    help="fuzzy inference: 'pattern' (every smooth feature against each fault's "
                    "curve from the model; default) or 'rules' (a few terms per rule)")
@@ -486,8 +491,8 @@ def cmd_evaluate(args) -> int:
     model = _training_model(args, train)
     trainers = {}
     if args.diagnoser in ("neural", "both"):
-        trainers["neural"] = lambda t: NeuralDiagnoser(seed=args.seed,
-                                                       n_members=args.members).fit(t)
+        trainers["neural"] = lambda t: NeuralDiagnoser(
+            seed=args.seed, n_members=args.members, output=args.neural_output).fit(t)
     if args.diagnoser in ("fuzzy", "both"):
         trainers["fuzzy"] = lambda t: FuzzyDiagnoser(inference=args.fuzzy_inference).fit(
             t, model)

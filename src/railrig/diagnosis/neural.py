@@ -6,6 +6,32 @@ Classifier
     50 m/s — both are set on the stand), standardised (``StandardScaler`` in a ``Pipeline``).
     Its class probabilities are the suspects' confidences.
 
+Element outputs (``output="elements"``)
+    A softmax over fault classes can only name classes it was trained on, and it gives a
+    class all of its probability when the features match that class well: on a double fault
+    ``a + b`` whose ``a`` dominates the features, the second suspect is then an unrelated
+    element with confidence near 0.  With ``output="elements"`` the network has one logistic
+    output per candidate element instead, ``s_e = P(element e is faulty | x)``, trained with
+    the summed binary cross-entropy on indicator targets (a single fault ``a``: ``y_a = 1``,
+    a double fault ``a + b``: ``y_a = y_b = 1``, healthy: all 0).  This is *binary
+    relevance* (M.-L. Zhang, Z.-H. Zhou, "A review on multi-label learning algorithms", IEEE
+    Trans. Knowledge and Data Engineering 26(8), 2014, 1819–1837: one binary problem per
+    label), the binary problems sharing one hidden layer (scikit-learn's ``MLPClassifier``
+    on an indicator matrix: logistic outputs, summed binary cross-entropy): each
+    output learns "is this element faulty, whatever else is", so a pair never seen in
+    training is scored through its two elements, each of which was seen faulty alone and
+    with other partners.  Binary relevance ignores correlations between the labels (the
+    review's main criticism of it), which here is what lets it generalise to unseen pairs.
+    The ensemble averages ``s_e`` over its members.  The hypotheses
+    "healthy", every single element and every pair of elements get the log score of the
+    binary-relevance joint with the outputs independent,
+    ``ln P(H) = Σ_{e∈H} ln s_e + Σ_{e∉H} ln(1 − s_e)``, normalised over those hypotheses
+    (the best hypothesis is the set ``{e : s_e > ½}`` when it has at most two elements, the
+    prediction of binary relevance); these are the confidences, tempered like the classes'
+    ones.  A single-fault answer names one element, a double-fault answer ``a+b`` names
+    both.  To learn pairs, the training set holds double faults (``--pair``; a seeded random
+    subset of all pairs is enough, see docs/diagnosis-and-sweeps.md §6).
+
 Severity regressors
     One small MLP per fault label (not one for all labels): the same features move in a
     different pattern for each element, and one network over all of them has to learn that
@@ -34,10 +60,19 @@ import numpy as np
 import xarray as xr
 
 from ..errors import InputError
-from .evaluation import FORMAT, Diagnosis, RecordingDiagnoser, Suspect, temper
+from .evaluation import FORMAT, Diagnosis, RecordingDiagnoser, Suspect, faulty_elements, temper
 from .faults import HEALTHY
 
-__all__ = ["NeuralDiagnoser"]
+__all__ = ["NeuralDiagnoser", "OUTPUTS", "ALPHA"]
+
+OUTPUTS = ("classes", "elements")  # softmax over fault labels, or one logistic per element
+#: default L2 penalty of the classifier per output.  The element outputs need the stronger
+#: one: with 1e-3 their logistic outputs saturate at 0 or 1, the members of an ensemble
+#: disagree on pairs not trained on, and on the small exact-feature set of the tests the
+#: unseen pairs were named in 0.53 of the cases and single faults in 0.89 (top-1), against
+#: 0.69 and 1.00 with 0.1 and 0.67 and 1.00 with 1.0
+ALPHA = {"classes": 1e-3, "elements": 0.1}
+PROBABILITY_FLOOR = 1e-15  # element probabilities are kept in [f, 1 - f]: |log-odds| <= 34.5
 
 
 def _condition(payload_kg: np.ndarray, speed_m_s: np.ndarray) -> np.ndarray:
@@ -65,8 +100,8 @@ class NeuralDiagnoser(RecordingDiagnoser):
     ----------
     hidden : tuple of int
         Hidden-layer sizes of both networks.
-    alpha : float
-        L2 penalty of the classifier.
+    alpha : float, optional
+        L2 penalty of the classifier; default :data:`ALPHA` of the ``output``.
     severity_alpha : float
         L2 penalty of the severity regressors (strong: each learns from a few cases; 1.0
         against 10 or 1e-3 was best on the example datasets).
@@ -83,24 +118,34 @@ class NeuralDiagnoser(RecordingDiagnoser):
     temperature : float
         Calibration temperature ``T`` of the confidences, ``p ∝ p_raw^(1/T)``
         (:func:`railrig.diagnosis.calibrate`); 1 = as trained.
+    output : {"classes", "elements"}
+        ``"classes"``: a softmax over the training set's labels (a double fault is a class of
+        its own, known only if it was trained).  ``"elements"``: one logistic output per
+        candidate element (binary relevance, see the module docstring); the suspects are
+        ``healthy``, every element and every pair of elements.
     """
 
     kind = "neural"
     _built = "trained on"
 
-    def __init__(self, hidden: tuple[int, ...] = (64, 32), alpha: float = 1e-3, seed: int = 0,
+    def __init__(self, hidden: tuple[int, ...] = (64, 32), alpha: float | None = None,
+                 seed: int = 0,
                  max_iter: int = 2000, severity_alpha: float = 1.0,
                  severity_hidden: tuple[int, ...] = (16,), n_members: int = 1,
-                 temperature: float = 1.0):
+                 temperature: float = 1.0, output: str = "classes"):
+        if output not in OUTPUTS:
+            raise InputError(f"output must be one of {', '.join(OUTPUTS)}, got {output!r}")
         self.hidden = tuple(int(h) for h in hidden)
-        self.alpha = float(alpha)
+        self.alpha = float(ALPHA[output] if alpha is None else alpha)
         self.severity_alpha = float(severity_alpha)
         self.severity_hidden = tuple(int(h) for h in severity_hidden)
         self.seed = int(seed)
         self.max_iter = int(max_iter)
         self.n_members = int(n_members)
         self.temperature = float(temperature)
-        self.classifier: Any = None
+        self.output = output
+        self.classifier: Any = None  # a Pipeline / VotingClassifier, or a list of Pipelines
+        self.elements: list[str] = []  # output="elements": the candidate elements
         self.regressors: dict[str, Any] = {}  # label -> Pipeline, or float (mean ln factor)
         self.baseline: np.ndarray | None = None  # (3, n_features): healthy features in 1, p, v
         self.feature_names: list[str] = []
@@ -131,7 +176,17 @@ class NeuralDiagnoser(RecordingDiagnoser):
                 hidden_layer_sizes=self.hidden, alpha=self.alpha, solver="lbfgs",
                 max_iter=self.max_iter, random_state=self.seed + k)))
                 for k in range(max(self.n_members, 1))]
-            if len(members) == 1:
+            if self.output == "elements":
+                self.elements = sorted(set().union(*(faulty_elements(t) for t in y)))
+                if not self.elements:
+                    raise InputError("training set has no faulty case")
+                Y = np.array([[e in faulty_elements(t) for e in self.elements] for t in y],
+                             dtype=int)
+                if (Y.sum(axis=0) == len(y)).any():
+                    raise InputError("training set: an element is faulty in every case; "
+                                     "give healthy cases and other faults too")
+                self.classifier = [m.fit(X, Y) for _, m in members]
+            elif len(members) == 1:
                 self.classifier = members[0][1].fit(X, y)
             else:
                 from sklearn.ensemble import VotingClassifier
@@ -149,7 +204,10 @@ class NeuralDiagnoser(RecordingDiagnoser):
                                  train["speed_m_s"].values)
             target = np.log(np.asarray(train["factor"].values, float))
             self.regressors = {}
-            for label in sorted(set(y) - {HEALTHY}):
+            severity_labels = sorted(set(y) - {HEALTHY})
+            if self.output == "elements":  # one regressor per element, from its single faults
+                severity_labels = [e for e in self.elements if (y == e).any()]
+            for label in severity_labels:
                 mine = y == label
                 if mine.sum() < MIN_SEVERITY_CASES:
                     self.regressors[label] = float(target[mine].mean())
@@ -159,8 +217,47 @@ class NeuralDiagnoser(RecordingDiagnoser):
                     hidden_layer_sizes=self.severity_hidden, alpha=self.severity_alpha,
                     solver="lbfgs", max_iter=self.max_iter, random_state=self.seed)).fit(
                     R[use], target[use])
-        self.labels = [str(c) for c in self.classifier.classes_]
+        if self.output == "elements":
+            self.labels = self._hypotheses(set(y))
+        else:
+            self.labels = [str(c) for c in self.classifier.classes_]
         return self
+
+    def _hypotheses(self, trained: set[str]) -> list[str]:
+        """``healthy``, every element, every pair ``a+b`` of elements (named as in the
+        training set where it holds that pair, else in the order of :attr:`elements`)."""
+        seen = {faulty_elements(t): t for t in trained if len(faulty_elements(t)) == 2}
+        pairs = [seen.get(frozenset((a, b)), f"{a}+{b}")
+                 for i, a in enumerate(self.elements) for b in self.elements[i + 1:]]
+        return [HEALTHY, *self.elements, *pairs]
+
+    def element_probabilities(self, ds: xr.Dataset) -> xr.DataArray:
+        """``output="elements"``: the ensemble's ``P(element faulty)``, dims
+        ``("case", "element")`` (dimensionless, 0–1; they need not sum to 1)."""
+        self._check()
+        if self.output != "elements":
+            raise InputError("element_probabilities needs a diagnoser with output='elements'")
+        X = _inputs(ds["features"].values, ds["payload_kg"].values, ds["speed_m_s"].values)
+        return xr.DataArray(self._element_p(X), dims=("case", "element"),
+                            coords={"element": list(self.elements)}, attrs={"units": "1"})
+
+    def _element_p(self, X: np.ndarray) -> np.ndarray:
+        P = np.mean([m.predict_proba(X) for m in self.classifier], axis=0)
+        return np.clip(P.reshape(len(X), len(self.elements)), PROBABILITY_FLOOR,
+                       1.0 - PROBABILITY_FLOOR)
+
+    def _probabilities(self, X: np.ndarray) -> np.ndarray:
+        """Untempered confidences (cases × :attr:`labels`), summing to 1 per case."""
+        if self.output != "elements":
+            return self.classifier.predict_proba(X)
+        S = self._element_p(X)
+        logit = np.log(S) - np.log1p(-S)  # ln s_e − ln(1 − s_e)
+        n = len(self.elements)
+        i, j = np.triu_indices(n, k=1)
+        score = np.hstack([np.zeros((len(X), 1)), logit, logit[:, i] + logit[:, j]])
+        score -= score.max(axis=1, keepdims=True)
+        Q = np.exp(score)
+        return Q / Q.sum(axis=1, keepdims=True)
 
     def _deviations(self, F: np.ndarray, payload: np.ndarray, speed: np.ndarray) -> np.ndarray:
         """Features minus their healthy baseline at ``(p, v)``, then ``p, v``."""
@@ -184,7 +281,7 @@ class NeuralDiagnoser(RecordingDiagnoser):
         """Untempered log confidences (cases × :attr:`labels`)."""
         self._check()
         X = _inputs(ds["features"].values, ds["payload_kg"].values, ds["speed_m_s"].values)
-        P = self.classifier.predict_proba(X)
+        P = self._probabilities(X)
         return np.log(np.maximum(P, 1e-300)), list(self.labels)
 
     def _check(self) -> None:
@@ -203,14 +300,18 @@ class NeuralDiagnoser(RecordingDiagnoser):
         if X.shape[1] != len(self.feature_names) + 2:
             raise InputError(f"expected {len(self.feature_names)} features, got "
                              f"{X.shape[1] - 2}")
-        P = temper(self.classifier.predict_proba(X), self.temperature)
+        P = temper(self._probabilities(X), self.temperature)
         sev = self.severities(F, payload, speed)
+        # output="elements": a pair's severity is its first element's, as if that element
+        # were the only fault (the fuzzy pair rules report theirs the same way)
+        first = [lb if lb in sev else lb.split("+")[0] for lb in self.labels]
         out = []
         for k, p in enumerate(P):
             order = np.argsort(-p, kind="stable")
             out.append(Diagnosis(tuple(
                 Suspect(self.labels[i], float(p[i]), 0.0 if self.labels[i] == HEALTHY
-                        else float(sev[self.labels[i]][k])) for i in order), self.kind))
+                        else float(sev[first[i]][k]) if first[i] in sev else float("nan"))
+                for i in order), self.kind))
         return out
 
     # ------------------------------------------------------------------ files
@@ -228,6 +329,7 @@ class NeuralDiagnoser(RecordingDiagnoser):
                "severity_alpha": self.severity_alpha,
                "severity_hidden": self.severity_hidden, "classifier": self.classifier,
                "n_members": self.n_members, "temperature": self.temperature,
+               "output": self.output, "elements": self.elements,
                "regressors": self.regressors, "baseline": self.baseline,
                "feature_names": self.feature_names,
                "feature_set": self.feature_set, "labels": self.labels,
@@ -257,7 +359,8 @@ class NeuralDiagnoser(RecordingDiagnoser):
                              "regressor for all labels): retrain it")
         out = cls(doc["hidden"], doc["alpha"], doc["seed"], doc["max_iter"],
                   doc["severity_alpha"], doc["severity_hidden"], doc.get("n_members", 1),
-                  doc.get("temperature", 1.0))
+                  doc.get("temperature", 1.0), doc.get("output", "classes"))
+        out.elements = list(doc.get("elements", []))
         out.classifier, out.regressors = doc["classifier"], doc["regressors"]
         out.baseline = doc["baseline"]
         out.feature_names, out.feature_set = doc["feature_names"], doc["feature_set"]

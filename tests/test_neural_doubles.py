@@ -1,0 +1,144 @@
+"""The neural diagnoser's element outputs (binary relevance): double faults it never saw in
+training, single-fault accuracy, and the hypothesis confidences against brute-force
+enumeration."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+import railrig
+from gallery import corner_feature_set
+from railrig import diagnosis as D
+from railrig.cli import main
+from railrig.diagnosis.evaluation import faulty_elements
+from railrig.diagnosis.protocol import score
+from railrig.errors import InputError
+
+CANDIDATES = ([f"elements.secondary_{s}.c[2]" for s in ("1L", "1R", "2L", "2R")]
+              + [f"elements.secondary_{s}.k[2]" for s in ("1L", "2R")])
+ALL_PAIRS = list(itertools.combinations(CANDIDATES, 2))  # 15
+_ORDER = np.random.default_rng(7).permutation(len(ALL_PAIRS))
+TRAIN_PAIRS = [ALL_PAIRS[i] for i in _ORDER[:6]]   # a seeded random subset in training
+TEST_PAIRS = [ALL_PAIRS[i] for i in _ORDER[6:]]    # the other 9: never in training
+
+
+@pytest.fixture(scope="module")
+def coach():
+    return railrig.load_model("coach-on-stand")
+
+
+@pytest.fixture(scope="module")
+def train(coach):
+    return D.build_dataset(coach, candidates=CANDIDATES, n_conditions=10,
+                           severities=(0.3, 0.8), healthy=3, seed=21,
+                           feature_set=corner_feature_set(coach), tolerance=0.03,
+                           damper_drift=(-0.05, 0.05), gain_error=0.01, pairs=TRAIN_PAIRS)
+
+
+@pytest.fixture(scope="module")
+def heldout(coach):
+    # other seeds, more scatter, severity 0.5 (pairs at 0.5 + 0.5), other pairs
+    return D.build_dataset(coach, candidates=CANDIDATES, n_conditions=4, severities=(0.5,),
+                           per_severity=False, healthy=1, seed=977,
+                           feature_set=corner_feature_set(coach), tolerance=0.04,
+                           damper_drift=(-0.08, 0.08), gain_error=0.015, pairs=TEST_PAIRS)
+
+
+class _Fixed:
+    """A stand-in member that returns given element probabilities (for the combination)."""
+
+    def __init__(self, S):
+        self.S = S
+
+    def predict_proba(self, X):
+        return self.S
+
+
+def test_hypothesis_confidences_are_the_binary_relevance_joint_by_enumeration():
+    # independent Bernoulli outputs, conditioned on at most two faulty elements: enumerate
+    # all 2^5 subsets by brute force and compare with the closed form of the diagnoser
+    rng = np.random.default_rng(3)
+    S = np.vstack([rng.uniform(0.001, 0.999, (4, 5)), [[0.9, 0.8, 0.1, 0.05, 0.2]]])
+    nn = D.NeuralDiagnoser(output="elements")
+    nn.elements = [f"e{k}" for k in range(5)]
+    nn.labels = nn._hypotheses(set())
+    nn.classifier = [_Fixed(S)]
+    P = nn._probabilities(np.zeros((len(S), 1)))
+    for row, s in zip(P, S, strict=True):
+        joint = {}
+        for bits in itertools.product((0, 1), repeat=5):
+            if sum(bits) <= 2:
+                on = frozenset(f"e{k}" for k in range(5) if bits[k])
+                joint[on] = np.prod([s[k] if bits[k] else 1 - s[k] for k in range(5)])
+        total = sum(joint.values())
+        want = np.array([joint[faulty_elements(lb)] / total for lb in nn.labels])
+        # 16 products of 5 factors and one sum: rounding ~1e-15; 1e-12 leaves 1000x margin
+        np.testing.assert_allclose(row, want, rtol=1e-12, atol=0)
+    # the best hypothesis of the last row is {e0, e1}: the elements with s > 1/2
+    assert nn.labels[int(np.argmax(P[-1]))] == "e0+e1"
+    # two members: their element probabilities are averaged before the combination
+    nn.classifier = [_Fixed(S), _Fixed(S[::-1])]
+    np.testing.assert_allclose(nn._element_p(np.zeros((len(S), 1))), 0.5 * (S + S[::-1]),
+                               rtol=1e-15)
+
+
+def test_element_outputs_name_both_elements_of_pairs_never_trained(train, heldout):
+    trained = {frozenset(faulty_elements(str(v))) for v in train["label"].values}
+    tested = {frozenset(faulty_elements(str(v))) for v in heldout["label"].values
+              if "+" in str(v)}
+    assert len(tested) == 9 and not tested & trained  # the held-out pairs are all unseen
+    classes = D.NeuralDiagnoser(seed=0, n_members=2).fit(train)
+    elements = D.NeuralDiagnoser(seed=0, n_members=2, output="elements").fit(train)
+    sc = score(classes, heldout, "classes", "heldout")
+    se = score(elements, heldout, "elements", "heldout")
+    assert se.n_double == sc.n_double == 36 and se.n_single == 28
+    # 36 double faults (9 unseen pairs x 4 new conditions) at 0.5 + 0.5 lost. Measured while
+    # writing the test: the softmax over classes names both elements in 0.36 (13 of 36),
+    # the element outputs in 0.69 (25 of 36). Required: at least 0.5, about 2.5 binomial
+    # standard deviations (0.077 at p = 0.69, n = 36) below the measured share, and more
+    # than the softmax
+    assert se.double_top2 >= 0.5 and se.double_top2 > sc.double_top2
+    # single faults and healthy cases (28) of the same new conditions: measured top-1 0.93
+    # (classes) and 1.00 (elements), top-3 1.00 both. The single-fault accuracy must not
+    # fall: elements top-1 at least the softmax's less one case (the 2-sigma binomial spread
+    # of a difference on 28 cases is about 3 cases: one case is a strict reading), top-3 as
+    # high as the softmax's
+    assert se.top1 >= sc.top1 - 1 / 28 and se.top3 >= sc.top3
+    # every suspect list is the full hypothesis set: healthy, 6 elements, 15 pairs
+    diag = elements.diagnose_dataset(heldout.isel(case=[0]))[0]
+    assert len(diag.suspects) == 1 + 6 + 15
+    np.testing.assert_allclose(sum(s.confidence for s in diag.suspects), 1.0, rtol=1e-12)
+    # element probabilities: labelled, one per candidate element
+    P = elements.element_probabilities(heldout)
+    assert P.dims == ("case", "element") and P.sizes["element"] == 6
+    assert float(P.min()) >= 0.0 and float(P.max()) <= 1.0
+
+
+def test_element_diagnoser_survives_save_and_load(train, heldout, tmp_path):
+    nn = D.NeuralDiagnoser(seed=1, output="elements").fit(train)
+    nn.temperature = 1.7
+    nn.save(tmp_path / "nn.pkl")
+    back = D.load_diagnoser(tmp_path / "nn.pkl")
+    assert back.output == "elements" and back.elements == nn.elements
+    a, b = nn.diagnose_dataset(heldout), back.diagnose_dataset(heldout)
+    assert [d.suspects for d in a] == [d.suspects for d in b]  # bit for bit
+
+
+def test_unknown_output_is_refused():
+    with pytest.raises(InputError, match="output must be one of classes, elements"):
+        D.NeuralDiagnoser(output="softmax")
+
+
+def test_cli_evaluate_with_element_outputs(train, heldout, tmp_path, capsys):
+    D.save_dataset(train, tmp_path / "train.nc")
+    D.save_dataset(heldout, tmp_path / "pairs.nc")
+    rc = main(["evaluate", str(tmp_path / "train.nc"), "--test", str(tmp_path / "pairs.nc"),
+               "--diagnoser", "neural", "--neural-output", "elements", "--members", "1",
+               "--folds", "3"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    line = next(s for s in out.splitlines() if s.startswith("pairs"))
+    assert "(36)" in line  # the double-fault column is scored
