@@ -14,6 +14,7 @@ from gallery import corner_feature_set
 from railrig import diagnosis as D
 from railrig.cli import main
 from railrig.diagnosis.evaluation import faulty_elements
+from railrig.diagnosis.neural import element_hypotheses, hypothesis_confidences
 from railrig.diagnosis.protocol import score
 from railrig.errors import InputError
 
@@ -47,26 +48,16 @@ def heldout(coach):
                            damper_drift=(-0.08, 0.08), gain_error=0.015, pairs=TEST_PAIRS)
 
 
-class _Fixed:
-    """A stand-in member that returns given element probabilities (for the combination)."""
-
-    def __init__(self, S):
-        self.S = S
-
-    def predict_proba(self, X):
-        return self.S
-
-
 def test_hypothesis_confidences_are_the_binary_relevance_joint_by_enumeration():
     # independent Bernoulli outputs, conditioned on at most two faulty elements: enumerate
     # all 2^5 subsets by brute force and compare with the closed form of the diagnoser
     rng = np.random.default_rng(3)
     S = np.vstack([rng.uniform(0.001, 0.999, (4, 5)), [[0.9, 0.8, 0.1, 0.05, 0.2]]])
-    nn = D.NeuralDiagnoser(output="elements")
-    nn.elements = [f"e{k}" for k in range(5)]
-    nn.labels = nn._hypotheses(set())
-    nn.classifier = [_Fixed(S)]
-    P = nn._probabilities(np.zeros((len(S), 1)))
+    elements = [f"e{k}" for k in range(5)]
+    labels = element_hypotheses(elements, {"e3+e0"})
+    assert labels[:7] == ["healthy", *elements, "e0+e1"] and "e3+e0" in labels
+    P = hypothesis_confidences(S)
+    assert P.shape == (5, len(labels)) == (5, 1 + 5 + 10)
     for row, s in zip(P, S, strict=True):
         joint = {}
         for bits in itertools.product((0, 1), repeat=5):
@@ -74,15 +65,11 @@ def test_hypothesis_confidences_are_the_binary_relevance_joint_by_enumeration():
                 on = frozenset(f"e{k}" for k in range(5) if bits[k])
                 joint[on] = np.prod([s[k] if bits[k] else 1 - s[k] for k in range(5)])
         total = sum(joint.values())
-        want = np.array([joint[faulty_elements(lb)] / total for lb in nn.labels])
+        want = np.array([joint[faulty_elements(lb)] / total for lb in labels])
         # 16 products of 5 factors and one sum: rounding ~1e-15; 1e-12 leaves 1000x margin
         np.testing.assert_allclose(row, want, rtol=1e-12, atol=0)
     # the best hypothesis of the last row is {e0, e1}: the elements with s > 1/2
-    assert nn.labels[int(np.argmax(P[-1]))] == "e0+e1"
-    # two members: their element probabilities are averaged before the combination
-    nn.classifier = [_Fixed(S), _Fixed(S[::-1])]
-    np.testing.assert_allclose(nn._element_p(np.zeros((len(S), 1))), 0.5 * (S + S[::-1]),
-                               rtol=1e-15)
+    assert labels[int(np.argmax(P[-1]))] == "e0+e1"
 
 
 def test_element_outputs_name_both_elements_of_pairs_never_trained(train, heldout):

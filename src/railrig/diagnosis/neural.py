@@ -63,7 +63,7 @@ from ..errors import InputError
 from .evaluation import FORMAT, Diagnosis, RecordingDiagnoser, Suspect, faulty_elements, temper
 from .faults import HEALTHY
 
-__all__ = ["NeuralDiagnoser", "OUTPUTS", "ALPHA"]
+__all__ = ["NeuralDiagnoser", "OUTPUTS", "ALPHA", "element_hypotheses", "hypothesis_confidences"]
 
 OUTPUTS = ("classes", "elements")  # softmax over fault labels, or one logistic per element
 #: default L2 penalty of the classifier per output.  The element outputs need the stronger
@@ -88,6 +88,38 @@ def _inputs(features: np.ndarray, payload_kg: np.ndarray, speed_m_s: np.ndarray)
 def _design(payload_kg: np.ndarray, speed_m_s: np.ndarray) -> np.ndarray:
     c = _condition(payload_kg, speed_m_s)
     return np.column_stack([np.ones(len(c)), c])
+
+
+def element_hypotheses(elements: list[str], trained: set[str] | frozenset[str] = frozenset()
+                       ) -> list[str]:
+    """The suspects of the element outputs: ``healthy``, every element, every pair ``a+b``
+    (in the order of ``elements``; a pair is named as in ``trained``, the training set's
+    labels, where that set holds it)."""
+    seen = {faulty_elements(t): t for t in trained if len(faulty_elements(t)) == 2}
+    pairs = [seen.get(frozenset((a, b)), f"{a}+{b}")
+             for i, a in enumerate(elements) for b in elements[i + 1:]]
+    return [HEALTHY, *elements, *pairs]
+
+
+def hypothesis_confidences(element_p: np.ndarray) -> np.ndarray:
+    """Confidences of the hypotheses of :func:`element_hypotheses` from the probabilities
+    ``s_e`` that each element is faulty (cases × elements, in ``(0, 1)``): the joint of
+    independent outputs, ``ln P(H) = Σ_{e∈H} ln s_e + Σ_{e∉H} ln(1 − s_e)``, normalised
+    over healthy, the single elements and the pairs.  The common term ``Σ_e ln(1 − s_e)``
+    cancels, leaving the sum of the log-odds ``ln s_e − ln(1 − s_e)`` of H's elements.
+
+    Returns
+    -------
+    numpy.ndarray
+        (cases × (1 + n + n(n − 1)/2)), rows summing to 1.
+    """
+    S = np.atleast_2d(np.asarray(element_p, float))
+    logit = np.log(S) - np.log1p(-S)
+    i, j = np.triu_indices(S.shape[1], k=1)
+    score = np.hstack([np.zeros((len(S), 1)), logit, logit[:, i] + logit[:, j]])
+    score -= score.max(axis=1, keepdims=True)
+    Q = np.exp(score)
+    return Q / Q.sum(axis=1, keepdims=True)
 
 
 MIN_SEVERITY_CASES = 3  # fewer faulty cases of a label: its severity is their mean
@@ -218,18 +250,10 @@ class NeuralDiagnoser(RecordingDiagnoser):
                     solver="lbfgs", max_iter=self.max_iter, random_state=self.seed)).fit(
                     R[use], target[use])
         if self.output == "elements":
-            self.labels = self._hypotheses(set(y))
+            self.labels = element_hypotheses(self.elements, set(y))
         else:
             self.labels = [str(c) for c in self.classifier.classes_]
         return self
-
-    def _hypotheses(self, trained: set[str]) -> list[str]:
-        """``healthy``, every element, every pair ``a+b`` of elements (named as in the
-        training set where it holds that pair, else in the order of :attr:`elements`)."""
-        seen = {faulty_elements(t): t for t in trained if len(faulty_elements(t)) == 2}
-        pairs = [seen.get(frozenset((a, b)), f"{a}+{b}")
-                 for i, a in enumerate(self.elements) for b in self.elements[i + 1:]]
-        return [HEALTHY, *self.elements, *pairs]
 
     def element_probabilities(self, ds: xr.Dataset) -> xr.DataArray:
         """``output="elements"``: the ensemble's ``P(element faulty)``, dims
@@ -250,14 +274,7 @@ class NeuralDiagnoser(RecordingDiagnoser):
         """Untempered confidences (cases × :attr:`labels`), summing to 1 per case."""
         if self.output != "elements":
             return self.classifier.predict_proba(X)
-        S = self._element_p(X)
-        logit = np.log(S) - np.log1p(-S)  # ln s_e − ln(1 − s_e)
-        n = len(self.elements)
-        i, j = np.triu_indices(n, k=1)
-        score = np.hstack([np.zeros((len(X), 1)), logit, logit[:, i] + logit[:, j]])
-        score -= score.max(axis=1, keepdims=True)
-        Q = np.exp(score)
-        return Q / Q.sum(axis=1, keepdims=True)
+        return hypothesis_confidences(self._element_p(X))
 
     def _deviations(self, F: np.ndarray, payload: np.ndarray, speed: np.ndarray) -> np.ndarray:
         """Features minus their healthy baseline at ``(p, v)``, then ``p, v``."""
