@@ -90,10 +90,10 @@ def test_element_outputs_name_both_elements_of_pairs_never_trained(train, heldou
     assert se.double_top2 >= 0.5 and se.double_top2 > sc.double_top2
     # single faults and healthy cases (28) of the same new conditions: measured top-1 0.93
     # (classes) and 1.00 (elements), top-3 1.00 both. The single-fault accuracy must not
-    # fall: elements top-1 at least the softmax's less one case (the 2-sigma binomial spread
-    # of a difference on 28 cases is about 3 cases: one case is a strict reading), top-3 as
-    # high as the softmax's
-    assert se.top1 >= sc.top1 - 1 / 28 and se.top3 >= sc.top3
+    # fall: elements top-1 and top-3 at least the softmax's less one case (the 2-sigma
+    # binomial spread of a difference on 28 cases is about 3 cases: one case is a strict
+    # reading that still allows one answer to move with the rounding of another BLAS)
+    assert se.top1 >= sc.top1 - 1 / 28 and se.top3 >= sc.top3 - 1 / 28
     # every suspect list is the full hypothesis set: healthy, 6 elements, 15 pairs
     diag = elements.diagnose_dataset(heldout.isel(case=[0]))[0]
     assert len(diag.suspects) == 1 + 6 + 15
@@ -114,9 +114,13 @@ def test_element_diagnoser_survives_save_and_load(train, heldout, tmp_path):
     assert [d.suspects for d in a] == [d.suspects for d in b]  # bit for bit
 
 
-def test_unknown_output_is_refused():
+def test_unknown_output_and_too_few_elements_are_refused(train):
     with pytest.raises(InputError, match="output must be one of classes, elements"):
         D.NeuralDiagnoser(output="softmax")
+    one = train.isel(case=np.flatnonzero(np.isin(train["label"].values,
+                                                 ["healthy", "secondary_1L.c[2]"])))
+    with pytest.raises(InputError, match="at least two elements"):
+        D.NeuralDiagnoser(output="elements").fit(one)
 
 
 def test_cli_evaluate_with_element_outputs(train, heldout, tmp_path, capsys):

@@ -210,8 +210,9 @@ class NeuralDiagnoser(RecordingDiagnoser):
                 for k in range(max(self.n_members, 1))]
             if self.output == "elements":
                 self.elements = sorted(set().union(*(faulty_elements(t) for t in y)))
-                if not self.elements:
-                    raise InputError("training set has no faulty case")
+                if len(self.elements) < 2:
+                    raise InputError("element outputs need faults of at least two elements "
+                                     f"in the training set, got {self.elements or 'none'}")
                 Y = np.array([[e in faulty_elements(t) for e in self.elements] for t in y],
                              dtype=int)
                 if (Y.sum(axis=0) == len(y)).any():
