@@ -194,6 +194,35 @@ def test_distributed_sweep_equals_serial(dask_cluster, coach, tmp_path):  # noqa
 
 
 @pytest.mark.dask
+def test_back_to_back_sweeps_on_one_client_scatter_the_model_under_their_own_keys(
+        dask_cluster, coach):  # noqa: F811
+    """Two sweeps of the same model on one client: with the scatter's default content hash
+    both got the same key, and the release of the first sweep's future could drop the model
+    that the second sweep's tasks depend on ("lost dependencies", seen in 1 of 16
+    back-to-back sweeps).  Each sweep must scatter under a key of its own."""
+    from distributed import Client
+
+    cases = sweep.latin_hypercube({DAMPER: (0.2, 1.0)}, 4, seed=3)
+    keys = []
+    with Client(dask_cluster) as client:
+        scatter = client.scatter
+
+        def spy(*args, **kwargs):
+            out = scatter(*args, **kwargs)
+            keys.extend(f.key for f in out)
+            return out
+
+        client.scatter = spy
+        runs = [sweep.run_sweep(coach, cases, analysis, mode="factor", scheduler=client,
+                                chunk_size=2, progress=False)
+                for analysis in (sweep.modal_summary(), sweep.modal_summary(),
+                                 sweep.modal_frequencies)]
+    assert len(keys) == 3 and len(set(keys)) == 3
+    for res in runs:
+        assert list(res.table["status"]) == ["ok"] * len(cases)
+
+
+@pytest.mark.dask
 def test_interrupted_distributed_sweep_resumes_without_loss(dask_cluster, tmp_path):  # noqa: F811
     store = tmp_path / "store"
     script = textwrap.dedent(f"""

@@ -657,7 +657,11 @@ def _run_distributed(model, chunks, todo, analysis, mode, scheduler, n_workers, 
     else:
         client = scheduler
     try:
-        [model_future] = client.scatter([model], broadcast=True)
+        # a key of its own for every sweep (hash=False): with the default content hash, two
+        # sweeps of the same model on one client share the key, and the release of the
+        # first sweep's future can drop the data the second sweep's tasks depend on
+        # ("lost dependencies")
+        [model_future] = client.scatter([model], broadcast=True, hash=False)
         futures = {
             client.submit(run_chunk, model_future, chunks[c], analysis, mode, c, builder,
                           pure=False,
