@@ -32,14 +32,13 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import resource
 import time
 
 import control
 import numpy as np
 import scipy.signal as sps
 from models import chain_model, dense, random_bodies, row_error, train_model
-from reference import extended_precision_foh, keep_freed_memory, relative_error, touch
+from reference import Clock, extended_precision_foh, keep_freed_memory, relative_error, touch
 
 import railrig
 from railrig.analysis.frequency import frequency_response
@@ -76,20 +75,6 @@ def cases(sizes):
         out.append(("train", f"train-{coaches}x{seg}",
                     lambda c=coaches, s=seg: train_model(c, s)))
     return out
-
-
-class Clock:
-    """Wall time and CPU time (user + system, all threads of this process) of a block."""
-
-    def __enter__(self):
-        self.r0, self.t0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
-        return self
-
-    def __exit__(self, *exc):
-        r1 = resource.getrusage(resource.RUSAGE_SELF)
-        self.wall = time.perf_counter() - self.t0
-        self.cpu = (r1.ru_utime - self.r0.ru_utime) + (r1.ru_stime - self.r0.ru_stime)
-        self.system = r1.ru_stime - self.r0.ru_stime
 
 
 def time_row(sys_, steps, reference_steps):

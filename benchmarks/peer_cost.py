@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import time
 
 import control
@@ -34,7 +33,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.signal as sps
 from models import chain_model, random_bodies
-from reference import keep_freed_memory
+from reference import Clock, keep_freed_memory
 
 import railrig
 from railrig.analysis.numerics import balanced
@@ -69,23 +68,6 @@ def drive(sys_, steps):
     rng = np.random.default_rng(3)
     return t, np.column_stack([np.sin(2 * np.pi * (0.5 + 10 * rng.random()) * t + rng.random())
                                for _ in sys_.inputs])
-
-
-class Clock:
-    """Wall, user and system time of a block (getrusage of this process)."""
-
-    def __enter__(self):
-        self.r0, self.t0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
-        return self
-
-    def __exit__(self, *exc):
-        r1 = resource.getrusage(resource.RUSAGE_SELF)
-        self.wall = time.perf_counter() - self.t0
-        self.user = r1.ru_utime - self.r0.ru_utime
-        self.sys = r1.ru_stime - self.r0.ru_stime
-
-    def __str__(self):
-        return f"wall {self.wall:6.2f} s, user {self.user:6.2f} s, system {self.sys:5.2f} s"
 
 
 def touch(nbytes: int) -> None:

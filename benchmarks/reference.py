@@ -16,17 +16,40 @@
     page reporting) and its next first touch costs kernel and host time — several seconds
     per gigabyte, varying with what ran before (``benchmarks/peer_cost.py`` measures it) —
     which would be charged to whichever call allocates next.
+``Clock``
+    Wall time and CPU time (user, system, and their sum over all threads of this process,
+    from ``getrusage``) of a block.
 """
 
 from __future__ import annotations
 
 import ctypes.util
 import os
+import resource
 import sys
+import time
 
 import numpy as np
 
 from railrig.analysis.numerics import balanced
+
+
+class Clock:
+    """Wall time and CPU time (user + system, all threads of this process) of a block."""
+
+    def __enter__(self):
+        self.r0, self.t0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+        return self
+
+    def __exit__(self, *exc):
+        r1 = resource.getrusage(resource.RUSAGE_SELF)
+        self.wall = time.perf_counter() - self.t0
+        self.user = r1.ru_utime - self.r0.ru_utime
+        self.system = r1.ru_stime - self.r0.ru_stime
+        self.cpu = self.user + self.system
+
+    def __str__(self):
+        return f"wall {self.wall:6.2f} s, user {self.user:6.2f} s, system {self.system:5.2f} s"
 
 
 def extended_precision_foh(sys_, U: np.ndarray, h: float) -> np.ndarray:

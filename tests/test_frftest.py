@@ -271,7 +271,7 @@ TOP3_BOUND = {"neural": 0.85, "fuzzy": 0.53}
 
 def test_cli_random_test_dataset_fault_run_and_diagnose(tmp_path, capsys):
     from railrig.cli import main
-    from railrig.identification.spectral import read_recording
+    from railrig.identification.recordings import read_recording
     from railrig.model.modelfile import save_model
 
     model_file = tmp_path / "beam.yaml"

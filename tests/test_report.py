@@ -557,7 +557,8 @@ def test_identification_default_run_identifies_the_carbody_modes(ident_report,
 def test_identification_from_a_recording_equals_modalid(ident_report, coach_on_stand,
                                                         tmp_path):
     from railrig.identification.modalid import compare_modes, identify_modes
-    from railrig.identification.spectral import estimate, read_recording, write_recording
+    from railrig.identification.recordings import read_recording, write_recording
+    from railrig.identification.spectral import estimate
     from railrig.report.sections.identification import identification_plan, simulated_recording
 
     ctx = ident_report.context
@@ -598,7 +599,7 @@ def diagnosis_files(coach_on_stand, tmp_path_factory):
     from railrig import diagnosis as D
     from railrig.diagnosis import features as F
     from railrig.diagnosis.faults import Fault, OperatingCondition, Scenario
-    from railrig.identification.spectral import write_recording
+    from railrig.identification.recordings import write_recording
 
     extra = F.corner_accelerometers(coach_on_stand, ["carbody", "bogie_1", "bogie_2"])
     over = [o.name for o in extra if "_over_" in o.name]
@@ -621,7 +622,7 @@ def diagnosis_files(coach_on_stand, tmp_path_factory):
 
 
 def test_diagnosis_section_equals_the_diagnoser(diagnosis_files, coach_on_stand):
-    from railrig.identification.spectral import read_recording
+    from railrig.identification.recordings import read_recording
 
     fz, model_file, rec_file = diagnosis_files
     r = build_report(coach_on_stand, analyses=["modes"], diagnoser=model_file,

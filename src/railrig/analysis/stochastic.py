@@ -2,7 +2,7 @@
 
 Convention (the one of the whole package, docs/theory/spectral-densities.md): one-sided
 spectral densities over ``f ≥ 0`` (unit²/Hz), Bendat & Piersol's ``G_ab = (2/T) E[A* B]``
-(row a, column b; what ``scipy.signal.csd(a, b)`` and :mod:`railrig.identification.spectral`
+(row a, column b; what ``scipy.signal.csd(a, b)`` and :mod:`railrig.identification.welch`
 return), so
 for ``Y = H U``::
 

@@ -23,7 +23,7 @@ Features (each a float; names are stable strings)
     (f₁, f₂: where G falls to half its peak, linear interpolation).
 
 The same functions compute the features from any auto-spectra: from a recording (measured or
-simulated; Welch, :func:`railrig.identification.spectral.spectral_matrix`) with
+simulated; Welch, :func:`railrig.identification.welch.spectral_matrix`) with
 :func:`features_from_recording`,
 or exactly from the model with :func:`expected_features` — ``G_yy = H* G_uu Hᵀ`` plus the noise
 floor — which is the *expectation* of what the stand test measures (without the random error of
@@ -510,10 +510,10 @@ def faulted_features(fm: FaultedModel, fs: FeatureSet, duration_s: float = math.
 def features_from_recording(recording: xr.Dataset, fs: FeatureSet, *, nperseg: int | None = None
                             ) -> xr.DataArray:
     """Features from a recording (measured or simulated) in the layout of
-    :mod:`railrig.identification.spectral`: Welch auto-spectra (Hann, 50 % overlap, ``nperseg``
+    :mod:`railrig.identification.welch`: Welch auto-spectra (Hann, 50 % overlap, ``nperseg``
     samples,
     default ``10 s`` of data), then :func:`features_from_spectra`."""
-    from ..identification.spectral import spectral_matrix
+    from ..identification.welch import spectral_matrix
 
     if fs.test == "random":
         from .frftest import random_features_from_recording
@@ -540,7 +540,7 @@ def simulate_run(model: Model, scenario: Scenario, fs: FeatureSet, *, duration_s
     Returns
     -------
     xarray.Dataset
-        A recording (:mod:`railrig.identification.spectral` layout) of the feature set's channels
+        A recording (:mod:`railrig.identification.recordings` layout) of the feature set's channels
         (m/s²).
     """
     fm = apply_scenario(fs.instrument(model), scenario)
@@ -555,7 +555,7 @@ def simulate_faulted_run(fm: FaultedModel, fs: FeatureSet, *, duration_s: float 
 
     from ..analysis.stochastic import track_delays
     from ..analysis.timeresp import simulate
-    from ..identification.spectral import recording_from_arrays
+    from ..identification.recording_layout import recording_from_arrays
 
     if fs.test == "random":
         from .frftest import simulate_random_run

@@ -14,10 +14,10 @@ Features
 --------
 From a recording: the Welch spectral matrix of drives and accelerations (Hann window,
 segments of ``segment_s`` seconds, 50 % overlap;
-:func:`railrig.identification.spectral.spectral_matrix`), the multiple-input H1 estimate
+:func:`railrig.identification.welch.spectral_matrix`), the multiple-input H1 estimate
 ``H = G_yu G_uu⁻¹`` per frequency bin (Bendat & Piersol, *Random Data*, 4th ed., Wiley 2010,
 ch. 7, multiple-input/output relationships; computed as ``H_1ᵀ = G_xx⁻¹ G_xy`` by
-:func:`railrig.identification.spectral.frf_h1`) from each actuator to each acceleration
+:func:`railrig.identification.coherence.frf_h1`) from each actuator to each acceleration
 channel, and per band ``[LO, HI)`` the complex mean of H over the bins in the band,
 ``H̄ = (1/M) Σ_k H(f_k)``.  Two features per (channel, actuator, band):
 
@@ -46,7 +46,7 @@ inputs the normalised magnitude error ``√(1 − γ²)/(|γ| √(2 (n_d − q +
 partial coherence of input i (Bendat & Piersol, 4th ed., ch. 9, random errors of
 frequency-response estimates: ``√(1 − γ²)/(|γ| √(2 n_d))`` for one input, the partial coherence
 and ``n_d − q + 1`` for one of q inputs; as in
-:func:`railrig.identification.spectral.frf_magnitude_error`), half of ``E|δH|²`` in
+:func:`railrig.identification.uncertainty.frf_magnitude_error`), half of ``E|δH|²`` in
 magnitude and half in phase.  Sensor noise is not the only output "noise": where the FRF
 changes over the window's kernel (above all a mode narrower than a bin, as the lightly damped
 carbody modes of a vehicle on its stand), the windowed
@@ -56,7 +56,7 @@ that bin does not carry; that part, of spectral density ``R_oj G_uu`` per drive 
 Vib. 101(3), 1985, pp. 347–362), is added to ``G_nn,o``:
 ``E|δH_oi|² = (G_nn,o + Σ_j R_oj G_uu) (G_uu⁻¹)_ii / (n_d − q + 1)``.  ``n_d`` is Welch's
 effective number of averages with overlap
-(:func:`railrig.identification.spectral.effective_averages`).  Over the M bins of a band
+(:func:`railrig.identification.welch.effective_averages`).  Over the M bins of a band
 the errors of neighbouring bins are correlated by the window: the DFT
 coefficients of a white process at bins ``k`` and ``k + j`` have the correlation
 ``ρ_j = Σ w_n² e^{−i2πjn/N} / Σ w_n²`` (Hann: ``ρ_1 = −2/3``, ``ρ_2 = 1/6``), so the products
@@ -329,7 +329,7 @@ def expected_random_features(fm: FaultedModel, fs: FeatureSet, duration_s: float
     leakage residual out of the error (sensor noise only: to show what it adds)."""
     import scipy.signal
 
-    from ..identification.spectral import effective_averages
+    from ..identification.welch import effective_averages
 
     f = _bins(fs)
     H, leak = welch_frf_and_leakage(fm, fs, f)
@@ -365,7 +365,8 @@ def expected_random_features(fm: FaultedModel, fs: FeatureSet, duration_s: float
 def random_features_from_recording(recording: xr.Dataset, fs: FeatureSet, *,
                                    nperseg: int | None = None) -> xr.DataArray:
     """Features of a recorded random test (drives and accelerations; module docstring)."""
-    from ..identification.spectral import frf_h1, spectral_matrix
+    from ..identification.coherence import frf_h1
+    from ..identification.welch import spectral_matrix
 
     inputs = list(fs.drives)
     missing = [c for c in inputs if c not in recording.data_vars]
@@ -403,7 +404,7 @@ def simulate_random_run(fm: FaultedModel, fs: FeatureSet, *, duration_s: float =
     import scipy.signal
 
     from ..analysis.timeresp import simulate
-    from ..identification.spectral import recording_from_arrays
+    from ..identification.recording_layout import recording_from_arrays
     from ..stand.randomtest import band_limited_noise
     from .faults import sensor_gains
 

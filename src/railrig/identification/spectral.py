@@ -11,9 +11,8 @@ layout of :mod:`railrig.identification.recordings`.  Its pieces live in their ow
 * :mod:`railrig.identification.uncertainty`: the random and bias errors;
 * :mod:`railrig.identification.spectral_plots`: the plot of an estimate.
 
-The names this module held before it was split (the estimators, coherences, error formulas,
-the plot, the recording names) stay importable from here, for callers in ``report/`` and
-``diagnosis/``; new code imports them from the modules that define them.
+* :mod:`railrig.identification.recordings` and :mod:`railrig.identification.recording_layout`:
+  reading, writing and building recordings.
 
 Reference: J. S. Bendat and A. G. Piersol, *Random Data: Analysis and Measurement Procedures*,
 4th ed., Wiley, 2010, chapters 7 (multiple-input/output relationships), 8 and 9 (statistical
@@ -31,7 +30,6 @@ from ..errors import InputError, check_labels
 from .coherence import (
     coherent_output_spectrum,
     conditioned_coherence,
-    conditioned_spectra,
     frf_h1,
     frf_h2,
     frf_hr,
@@ -41,15 +39,10 @@ from .coherence import (
     partial_coherence,
     partial_coherence_order_free,
 )
-from .recording_layout import KINDS, recording_from_arrays
-from .recordings import read_recording, write_recording
-from .spectral_plots import plot_estimate
 from .uncertainty import (
     coherence_error,
     coherence_significance,
     frf_magnitude_error,
-    frf_phase_error,
-    resolution_bias,
     spectral_density_error,
 )
 from .welch import (
@@ -58,39 +51,10 @@ from .welch import (
     auto_spectra,
     carried_attrs,
     channel_indices,
-    effective_averages,
     spectral_matrix,
 )
 
-__all__ = [
-    "estimate",
-    # defined in recording_layout, recordings, welch, coherence, uncertainty, spectral_plots
-    # and importable from here too (see the module docstring)
-    "KINDS",
-    "recording_from_arrays",
-    "read_recording",
-    "write_recording",
-    "spectral_matrix",
-    "effective_averages",
-    "frf_h1",
-    "frf_h2",
-    "frf_hv",
-    "frf_hr",
-    "ordinary_coherence",
-    "multiple_coherence",
-    "conditioned_spectra",
-    "partial_coherence",
-    "conditioned_coherence",
-    "partial_coherence_order_free",
-    "coherent_output_spectrum",
-    "spectral_density_error",
-    "frf_magnitude_error",
-    "frf_phase_error",
-    "coherence_error",
-    "coherence_significance",
-    "resolution_bias",
-    "plot_estimate",
-]
+__all__ = ["estimate"]
 
 
 def _by_kind(recording: xr.Dataset, kind: str) -> list[str]:

@@ -141,7 +141,7 @@ def build_report(model: Model, *, analyses: Sequence[str] | None = None,
     track_class : int
         FRA/AAR track class of the stochastic section (5 or 6).
     recording : path or xarray.Dataset, optional
-        A recording (:mod:`railrig.identification.spectral` layout) for the identification section
+        A recording (:mod:`railrig.identification.recordings` layout) for the identification section
         (instead
         of its short simulated test) and the one the diagnosis section diagnoses.
     diagnoser : path or diagnoser, optional

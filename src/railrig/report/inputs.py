@@ -19,7 +19,7 @@ def read_recording_input(source):
     :class:`xarray.Dataset` or a file path (netCDF or CSV)."""
     import xarray as xr
 
-    from ..identification.spectral import read_recording
+    from ..identification.recordings import read_recording
 
     if isinstance(source, xr.Dataset):
         return source

@@ -34,7 +34,7 @@ def compute(ctx: ReportContext) -> dict[str, Any] | None:
     if ctx.recording is None:
         raise InputError("the diagnosis section needs a recording to diagnose: give "
                          "--recording FILE (netCDF or CSV in the "
-                         "railrig.identification.spectral layout)")
+                         "railrig.identification.recordings layout)")
     diag = ctx.diagnoser if hasattr(ctx.diagnoser, "diagnose_recording") else \
         load_diagnoser(ctx.diagnoser)
     rec = read_recording_input(ctx.recording)
