@@ -355,6 +355,13 @@ def test_cli_evaluate_with_novel_set(family_a, family_b, novel_springs, tmp_path
     assert "--false-alarm must be in (0, 1)" in capsys.readouterr().err
     assert main(["evaluate", str(a), "--test", str(b), "--novel", str(a)]) == 2
     assert "no fault outside the candidate set" in capsys.readouterr().err
+    # a set with other features than the training set, as held-out or as novel set
+    short = tmp_path / "short.nc"
+    D.save_dataset(novel_springs.isel(feature=slice(0, -1)), short)
+    assert main(["evaluate", str(a), "--test", str(short)]) == 2
+    assert f"held-out set '{short}' has other features than '{a}'" in capsys.readouterr().err
+    assert main(["evaluate", str(a), "--test", str(b), "--novel", str(short)]) == 2
+    assert f"novel set '{short}' has other features than '{a}'" in capsys.readouterr().err
 
 
 def test_cross_fit_names_the_fold_a_trainer_fails_on(coach, family_a):

@@ -473,20 +473,21 @@ def cmd_evaluate(args) -> int:
     from ..diagnosis.protocol import plot_reliability, run_protocol
 
     train = load_dataset(args.dataset)
-    tests = {}
-    for path in args.test:
-        ds = load_dataset(path)
-        if [str(v) for v in ds["feature"].values] != [str(v) for v in train["feature"].values]:
-            raise InputError(f"held-out set '{path}' has other features than '{args.dataset}'"
-                             " (same model, channels and feature options needed)")
-        tests[Path(path).stem] = ds
-    novel = {}
-    for path in args.novel:
-        ds = load_dataset(path)
-        if [str(v) for v in ds["feature"].values] != [str(v) for v in train["feature"].values]:
-            raise InputError(f"novel set '{path}' has other features than '{args.dataset}'"
-                             " (same model, channels and feature options needed)")
-        novel[Path(path).stem] = ds
+    features = [str(v) for v in train["feature"].values]
+
+    def sets_like_training(paths, what: str) -> dict:
+        """The datasets of ``paths`` by file stem, each with the training set's features."""
+        out = {}
+        for path in paths:
+            ds = load_dataset(path)
+            if [str(v) for v in ds["feature"].values] != features:
+                raise InputError(f"{what} '{path}' has other features than '{args.dataset}'"
+                                 " (same model, channels and feature options needed)")
+            out[Path(path).stem] = ds
+        return out
+
+    tests = sets_like_training(args.test, "held-out set")
+    novel = sets_like_training(args.novel, "novel set")
     if not 0 < args.false_alarm < 1:
         raise InputError(f"--false-alarm must be in (0, 1), got {args.false_alarm}")
     if args.folds < 2:
