@@ -133,3 +133,13 @@ def test_cli_evaluate_with_element_outputs(train, heldout, tmp_path, capsys):
     out = capsys.readouterr().out
     line = next(s for s in out.splitlines() if s.startswith("pairs"))
     assert "(36)" in line  # the double-fault column is scored
+
+
+def test_cli_train_with_element_outputs(train, tmp_path, capsys):
+    D.save_dataset(train, tmp_path / "train.nc")
+    saved = tmp_path / "neural.pkl"
+    rc = main(["train", str(tmp_path / "train.nc"), "--diagnoser", "neural",
+               "--neural-output", "elements", "--repeats", "0", "-o", str(saved)])
+    assert rc == 0
+    capsys.readouterr()
+    assert D.NeuralDiagnoser.load(saved).output == "elements"

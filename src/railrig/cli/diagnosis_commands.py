@@ -114,6 +114,7 @@ def register(sub) -> None:
                    "mean ± std of the test scores (default 5; 0 or 1: only the one split)")
     add_result_file_argument(p, "save", "save the diagnoser (neural: .pkl, fuzzy: .json; with "
                              "'both', FILE gets .neural.pkl / .fuzzy.json)", legacy="--save")
+    _add_neural_output_argument(p)
     p.add_argument("--rules", action="store_true", help="print the fuzzy rule base")
     p.add_argument("--confusion", action="store_true", help="print confusion matrices")
     p.add_argument("--plot", metavar="FILE", help="confusion matrices on the test set "
@@ -155,11 +156,7 @@ def register(sub) -> None:
                    "distances; default 0.05)")
     p.add_argument("--members", type=int, default=5,
                    help="networks in the neural ensemble (default 5)")
-    p.add_argument("--neural-output", choices=("classes", "elements"), default="classes",
-                   help="neural outputs: 'classes' (a softmax over the training labels; "
-                   "default) or 'elements' (one 'is this element faulty' output per "
-                   "candidate, which names pairs not trained on; train with some --pair "
-                   "double faults)")
+    _add_neural_output_argument(p)
     p.add_argument("--fuzzy-inference", choices=("pattern", "rules"), default="pattern",
                    help="fuzzy inference: 'pattern' (every smooth feature against each fault's "
                    "curve from the model; default) or 'rules' (a few terms per rule)")
@@ -408,6 +405,14 @@ def cmd_dataset(args) -> int:
     return 0
 
 
+def _add_neural_output_argument(p) -> None:
+    p.add_argument("--neural-output", choices=("classes", "elements"), default="classes",
+                   help="neural outputs: 'classes' (a softmax over the training labels; "
+                   "default) or 'elements' (one 'is this element faulty' output per "
+                   "candidate, which names pairs not trained on; train with some --pair "
+                   "double faults)")
+
+
 def cmd_train(args) -> int:
     from ..diagnosis import FuzzyDiagnoser, NeuralDiagnoser, compare, load_dataset
     from ..diagnosis.dataset import split_by_condition
@@ -423,7 +428,8 @@ def cmd_train(args) -> int:
         raise InputError(f"--repeats must be >= 0, got {args.repeats}")
     trainers = {}
     if "neural" in kinds:
-        trainers["neural"] = lambda train: NeuralDiagnoser(seed=args.seed).fit(train)
+        trainers["neural"] = lambda train: NeuralDiagnoser(
+            seed=args.seed, output=args.neural_output).fit(train)
     if "fuzzy" in kinds:
         model = _training_model(args, ds)
         trainers["fuzzy"] = lambda train: FuzzyDiagnoser().fit(train, model)
