@@ -160,6 +160,12 @@ def register(sub) -> None:
     p.add_argument("--fuzzy-inference", choices=("pattern", "rules"), default="pattern",
                    help="fuzzy inference: 'pattern' (every smooth feature against each fault's "
                    "curve from the model; default) or 'rules' (a few terms per rule)")
+    p.add_argument("--fuzzy-metric", choices=("auto", "diagonal", "whitened"), default="auto",
+                   help="distance of the pattern inference: 'diagonal' (in units of each "
+                   "feature's healthy scatter), 'whitened' (Mahalanobis, by the shrinkage "
+                   "covariance of the healthy scatter) or 'auto' (default: the one with the "
+                   "smaller cross-validated log-loss on the training set, chosen once on the "
+                   "whole set and kept for the cross-fitting)")
     p.add_argument("--unknown-below", type=float, default=0.0, metavar="CONFIDENCE",
                    help="an answer whose best confidence is below this also counts as "
                    "unknown (default 0: only the distance test)")
@@ -475,7 +481,7 @@ def cmd_train(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from ..diagnosis import FuzzyDiagnoser, NeuralDiagnoser, load_dataset
+    from ..diagnosis import NeuralDiagnoser, load_dataset
     from ..diagnosis.protocol import plot_reliability, run_protocol
 
     train = load_dataset(args.dataset)
@@ -504,8 +510,8 @@ def cmd_evaluate(args) -> int:
         trainers["neural"] = lambda t: NeuralDiagnoser(
             seed=args.seed, n_members=args.members, output=args.neural_output).fit(t)
     if args.diagnoser in ("fuzzy", "both"):
-        trainers["fuzzy"] = lambda t: FuzzyDiagnoser(inference=args.fuzzy_inference).fit(
-            t, model)
+        trainers["fuzzy"] = _fuzzy_trainer(train, model, args.fuzzy_inference,
+                                           args.fuzzy_metric)
     with one_thread(blas_only=False):
         result = run_protocol(train, tests, model, trainers=trainers,
                               n_folds=args.folds, seed=args.seed,
@@ -529,6 +535,24 @@ def cmd_evaluate(args) -> int:
             diag.save(path)
             print(f"saved {kind} diagnoser to {path}", file=sys.stderr)
     return 0
+
+
+def _fuzzy_trainer(train, model, inference: str, metric: str):
+    """Trainer of the fuzzy diagnoser for the cross-fitting: with ``metric="auto"`` the
+    distance is chosen once, on the whole training set, and every fold's diagnoser uses the
+    same (a fold choosing otherwise would calibrate another predictor than the final one)."""
+    from ..diagnosis import FuzzyDiagnoser
+
+    if metric != "auto" or inference != "pattern":
+        return lambda t: FuzzyDiagnoser(inference=inference, metric=metric).fit(t, model)
+    final = FuzzyDiagnoser(inference=inference, metric="auto").fit(train, model)
+
+    def trainer(t):
+        if t is train:
+            return final
+        return FuzzyDiagnoser(inference=inference, metric=final.metric).fit(t, model)
+
+    return trainer
 
 
 def _training_model(args, ds):

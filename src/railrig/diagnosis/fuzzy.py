@@ -38,26 +38,55 @@ Pattern inference (``inference="pattern"``)
 The rules above look at a few features each.  With many candidates (every spring and damper
 of a vehicle) a few terms do not tell them apart, so the pattern inference uses every smooth
 feature: the model gives each candidate's *fault curve* ``z_e(f)`` — the expected normalised
-shift at the factors ``f`` of :data:`PATTERN_FACTORS` (exact features at the middle
-condition, joined by straight segments) — and the rule of candidate ``e`` reads
-``IF every feature j IS about z_ej(f) THEN e IS faulty at severity 1 − f``, with Gaussian
-membership functions ``exp(−(z_j − z_ej)²/2)`` of width one σ and the product as AND.  Its
-firing degree is ``exp(−r_e²/2)``, ``r_e = min_f ‖z − z_e(f)‖`` (the distance from the
-observation to the nearest point of the curve; the severity is read at that point); the
-healthy rule has ``r = ‖z‖`` (the curves start at a 25 % loss, so that a healthy
-observation is nearer the healthy rule than any fault's).  *Double faults*: for every pair
-``(a, b)`` the features are modelled as ``α z_a + β z_b`` (the shifts at half value, added:
-the linearisation), ``α, β ≥ 0`` by least squares, and the rule ``a+b`` fires with
-``exp(−(r_ab² + P)/2)``.  The penalty ``P`` keeps a pair from explaining a single fault's
-scatter; it is fitted on the training set: the largest gain ``r_true² − min_ab r_ab²`` of the
-best pair over the true single-fault rule among the training set's single-fault cases, and
-at least 9 (one 3-σ feature).  A pair therefore wins only where it explains more than a
-second pattern ever explained of a single fault in training.  (With the fixed 9 the pairs
-took every coach damper case of the held-out sets: the fault curves are computed at one
-operating condition and without the measurement's bias, and a second, free amplitude fits
-that misfit; the gain reached 373 σ² on the coach's training cases and 111 σ² on the freight
-wagon's.)  The confidences are the firing degrees normalised to sum 1; their
-temperature (:func:`railrig.diagnosis.calibrate`) turns ``r²/2`` into ``r²/(2T)``.
+shift at the factors ``f`` of :func:`curve_factors` (exact features at the middle condition,
+joined by straight segments) — and the rule of candidate ``e`` reads ``IF every feature j IS
+about z_ej(f) THEN e IS faulty at severity 1 − f``, with Gaussian membership functions and
+the product as AND.  Its firing degree is ``exp(−r_e²/2)``, ``r_e = min_f d(z, z_e(f))`` (the
+distance from the observation to the nearest point of the curve; the severity is read at that
+point); the healthy rule has ``r = d(z, 0)``.
+
+*The curves cover the training set's candidate severity range* (its data card's
+``severities``, ``[s_lo, s_hi]``: ``f`` from ``1 − s_lo`` to ``1 − s_hi``).  A curve
+reaching milder faults than the training set holds (formerly from 25 % lost, against a
+training range from 30 %) sits where drifted healthy elements are.
+
+*The distance* (``metric``):
+
+* ``"diagonal"``: ``d² = Σ_j (z_j − z_ej)²``, memberships ``exp(−(z_j − z_ej)²/2)`` per
+  feature: the features taken as independent, each with its healthy scatter ``σ_j``.
+* ``"whitened"``: ``d² = (z − z_e)ᵀ Σ⁻¹ (z − z_e)``, the Mahalanobis distance (P. C.
+  Mahalanobis, Proc. Nat. Inst. Sci. India 2 (1936) 49–55) under ``Σ``, the Ledoit–Wolf
+  shrinkage estimate (J. Multivariate Analysis 88 (2004) 365–411, eq. 14) of the covariance
+  of the healthy cases' leave-one-condition-out residuals ``z`` (:func:`healthy_whitener`;
+  computed as ``‖W z − W z_e‖`` with ``W = Σ^(−1/2)``, so the curves and the pairs below are
+  the same geometry in whitened coordinates).  For Gaussian classes with a common covariance
+  and equal priors, ``exp(−d²/2)`` normalised is the Bayes posterior (R. O. Duda, P. E.
+  Hart, D. G. Stork, *Pattern Classification*, 2nd ed., Wiley 2001, §2.6.2).  The features
+  of a test are strongly correlated (the healthy residuals of the coach's 832 features have
+  a participation ratio ``(Σλ)²/Σλ²`` of their correlation eigenvalues of 7.4): the diagonal
+  distance counts one deviation many times, its ``r²`` differences are far too large, and one
+  common drift of every damper moves a healthy vehicle most of the way towards a mild
+  primary-damper fault, which the whitened distance knows as healthy scatter.
+* ``"auto"``: the one of the two with the smaller cross-validated negative log-likelihood of
+  the training cases' labels (single faults and healthy, each distance at its best
+  temperature; :data:`METRIC_FOLDS` folds by operating condition, the normal behaviour
+  refitted without the fold), with the one-standard-error rule (T. Hastie, R. Tibshirani,
+  J. Friedman, *The Elements of Statistical Learning*, 2nd ed., Springer 2009, §7.10):
+  whitened only where it is better than diagonal by more than the standard error of the
+  paired difference.  A covariance from few healthy conditions does not hold for the fault
+  classes (their shifts change with the operating condition, which the curves at one
+  condition do not model), which the log-likelihood shows.
+
+*Double faults*: for every pair ``(a, b)`` the features are modelled as ``α s_a + β s_b``
+(the shifts at half value, added: the linearisation), ``α, β ≥ 0`` by least squares in the
+same distance, and the rule ``a+b`` fires with ``exp(−(r_ab² + P)/2)``.  The penalty ``P``
+keeps a pair from explaining a single fault's scatter; it is fitted on the training set: the
+largest gain ``r_true² − min_ab r_ab²`` of the best pair over the true single-fault rule
+among the training set's single-fault cases, and at least 9 (one 3-σ feature).  A pair
+therefore wins only where it explains more than a second pattern ever explained of a single
+fault in training.  The confidences are the firing degrees normalised to sum 1; their
+temperature (:func:`railrig.diagnosis.calibrate`, or the protocol's cross-fitting) turns
+``r²/2`` into ``r²/(2T)``.
 """
 
 from __future__ import annotations
@@ -76,10 +105,13 @@ from .evaluation import FORMAT, Diagnosis, RecordingDiagnoser, Suspect, temper
 from .faults import HEALTHY, Fault, OperatingCondition, Scenario
 from .features import FeatureSet, expected_features
 
-__all__ = ["FuzzyDiagnoser", "trapezoid", "membership"]
+__all__ = ["FuzzyDiagnoser", "trapezoid", "membership", "curve_factors",
+           "healthy_whitener", "METRICS"]
 
 REFERENCE_FACTOR = 0.5  # the sensitivities are shifts at half the nominal value
 PATTERN_FACTORS = (0.75, 0.6, 0.5, 0.35, 0.2, 0.1)  # points of each fault curve
+METRICS = ("auto", "diagonal", "whitened")  # distance of the pattern inference
+METRIC_FOLDS = 3  # folds by operating condition of the metric choice (metric="auto")
 PAIR_PENALTY = 9.0  # σ²: the least a second fault must explain more than one (a 3-σ feature)
 WEIGHT_CAP = 10.0  # σ: no single (e.g. a peak that jumps between modes) feature dominates a rule
 TERMS = ("decreased", "normal", "increased")
@@ -112,6 +144,79 @@ def _design(payload_kg: np.ndarray, speed_m_s: np.ndarray) -> np.ndarray:
     return np.column_stack([np.ones_like(p), p, v])
 
 
+def curve_factors(severities: Sequence[float] | None) -> tuple[float, ...]:
+    """Points ``f`` (remaining fraction of the nominal value) of the fault curves: the
+    candidate severity range ``[s_lo, s_hi]`` of the training set gives ``f`` from
+    ``1 − s_lo`` down to ``1 − s_hi``, with the points of :data:`PATTERN_FACTORS` and
+    :data:`REFERENCE_FACTOR` that lie inside; no range given: :data:`PATTERN_FACTORS`."""
+    if not severities:
+        return PATTERN_FACTORS
+    s = [float(v) for v in severities]
+    if not all(0.0 < v < 1.0 for v in s):
+        raise InputError(f"candidate severities must lie in (0, 1), got {list(severities)}")
+    lo, hi = round(1.0 - max(s), 12), round(1.0 - min(s), 12)
+    inner = [f for f in (*PATTERN_FACTORS, REFERENCE_FACTOR) if lo + 1e-9 < f < hi - 1e-9]
+    return tuple(float(f) for f in sorted({hi, lo, *inner}, reverse=True))
+
+
+def healthy_whitener(residuals: np.ndarray) -> np.ndarray:
+    """Symmetric inverse square root ``Σ^(−1/2)`` of the Ledoit–Wolf shrinkage estimate
+    ``Σ = (1 − δ) S + δ μ I`` of the covariance of ``residuals`` (cases × features; O.
+    Ledoit, M. Wolf, J. Multivariate Analysis 88 (2004) 365–411, eq. 14): with
+    ``W = Σ^(−1/2)``, ``‖W (a − b)‖² = (a − b)ᵀ Σ⁻¹ (a − b)``, the squared Mahalanobis
+    distance."""
+    from sklearn.covariance import LedoitWolf
+
+    R = np.atleast_2d(np.asarray(residuals, float))
+    if R.shape[0] < 2:
+        raise InputError("the whitened distance needs at least 2 healthy residuals")
+    cov = LedoitWolf().fit(R).covariance_
+    w, V = np.linalg.eigh(0.5 * (cov + cov.T))
+    return (V / np.sqrt(np.maximum(w, w.max() * 1e-12))) @ V.T
+
+
+def _normal_behaviour(X: np.ndarray, D: np.ndarray, groups: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Baseline coefficients, scatter ``σ`` and the leave-one-group-out residuals of the
+    healthy cases ``X`` (design ``D``, operating-condition groups ``groups``)."""
+    coef, *_ = np.linalg.lstsq(D, X, rcond=None)
+    # scatter from leave-one-group-out residuals: the baseline is judged on operating
+    # conditions it was not fitted to, as it will be used
+    resid = np.empty_like(X)
+    for g in np.unique(groups):
+        out = groups == g
+        c_g, *_ = np.linalg.lstsq(D[~out], X[~out], rcond=None)
+        resid[out] = X[out] - D[out] @ c_g
+    sigma = np.sqrt(np.mean(resid ** 2, axis=0))
+    floor = 1e-3 * np.maximum(np.abs(X).mean(axis=0), 1e-12)  # no division by ~0
+    return coef, np.maximum(sigma, floor), resid
+
+
+def _nearest_on_curves(zs: np.ndarray, C: np.ndarray, facs: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Squared distance of each row of ``zs`` to each polyline ``C[r]`` (points at the
+    factors ``facs``) and the severity ``1 − f`` at the nearest point, (cases, curves)."""
+    n_case, n_rule = zs.shape[0], C.shape[0]
+    r2 = np.full((n_case, n_rule), np.inf)
+    sev = np.zeros((n_case, n_rule))
+    if len(facs) == 1:  # one severity: the curve is a point
+        r2 = np.sum((zs[:, None, :] - C[None, :, 0, :]) ** 2, axis=2)
+        return r2, np.full((n_case, n_rule), 1.0 - facs[0])
+    for r in range(n_rule):
+        for k in range(len(facs) - 1):
+            a, b = C[r, k], C[r, k + 1]
+            d = b - a
+            dd = float(d @ d)
+            t = np.clip(((zs - a) @ d) / dd, 0.0, 1.0) if dd > 0 else np.zeros(n_case)
+            pt = a[None, :] + t[:, None] * d[None, :]
+            q = np.sum((zs - pt) ** 2, axis=1)
+            better = q < r2[:, r]
+            r2[:, r] = np.where(better, q, r2[:, r])
+            sev[:, r] = np.where(better, 1 - (facs[k] + t * (facs[k + 1] - facs[k])),
+                                 sev[:, r])
+    return r2, sev
+
+
 class FuzzyDiagnoser(RecordingDiagnoser):
     """Rule-based diagnoser (see the module docstring).
 
@@ -124,11 +229,20 @@ class FuzzyDiagnoser(RecordingDiagnoser):
     kind = "fuzzy"
     _built = "built on"
 
-    def __init__(self, n_terms: int = 3, temperature: float = 1.0, inference: str = "rules"):
+    def __init__(self, n_terms: int = 3, temperature: float = 1.0, inference: str = "rules",
+                 metric: str = "diagonal"):
         if inference not in ("rules", "pattern"):
             raise InputError(f"inference must be 'rules' or 'pattern', got {inference!r}")
+        if metric not in METRICS:
+            raise InputError(f"metric must be one of {', '.join(METRICS)}, got {metric!r}")
         self.inference = inference
+        self.metric = metric  # after fit(): "diagonal" or "whitened"
+        self.metric_nll: dict[str, float] = {}  # cross-validated NLL of each (metric="auto")
         self.curves: np.ndarray | None = None  # (n_rules, n_factors, n_features), pattern
+        self.factors: tuple[float, ...] = PATTERN_FACTORS  # points of the fault curves
+        self.healthy_residuals: np.ndarray | None = None  # (cases, smooth features), in σ
+        self._whitener: np.ndarray | None = None
+        self._curves_t: np.ndarray | None = None
         self.n_terms = int(n_terms)
         self.temperature = float(temperature)  # calibration, see railrig.diagnosis.calibrate
         self.feature_names: list[str] = []
@@ -168,24 +282,18 @@ class FuzzyDiagnoser(RecordingDiagnoser):
                              f"learn normal behaviour, got {int(healthy.sum())}")
         X = train["features"].values[healthy]
         D = _design(train["payload_kg"].values[healthy], train["speed_m_s"].values[healthy])
-        coef, *_ = np.linalg.lstsq(D, X, rcond=None)
-        # scatter from leave-one-group-out residuals: the baseline is judged on operating
-        # conditions it was not fitted to, as it will be used
         groups = train["group"].values[healthy]
-        resid = np.empty_like(X)
-        for g in np.unique(groups):
-            out = groups == g
-            c_g, *_ = np.linalg.lstsq(D[~out], X[~out], rcond=None)
-            resid[out] = X[out] - D[out] @ c_g
-        sigma = np.sqrt(np.mean(resid ** 2, axis=0))
-        floor = 1e-3 * np.maximum(np.abs(X).mean(axis=0), 1e-12)  # no division by ~0
-        self.baseline, self.sigma = coef, np.maximum(sigma, floor)
+        self.baseline, self.sigma, resid = _normal_behaviour(X, D, groups)
         p_mid = float(np.median(train["payload_kg"].values))
         v_mid = float(np.median(train["speed_m_s"].values))
         self.reference = {"payload_kg": p_mid, "speed_m_s": v_mid}
         cond = OperatingCondition(payload_kg=p_mid, speed_m_s=v_mid)
         inst = fs.instrument(model)
         f0 = expected_features(inst, Scenario((), cond), fs).values
+        # the fault curves cover the candidate severity range the training set was drawn
+        # from: a curve reaching milder faults than trained on sits on drifted healthy cases
+        self.factors = curve_factors(card.get("severities")) if self.inference == "pattern" \
+            else PATTERN_FACTORS
         paths = list(candidates or card["candidates"])
         sens = []
         curves = []
@@ -194,11 +302,10 @@ class FuzzyDiagnoser(RecordingDiagnoser):
                                    fs).values
             sens.append((path, (f1 - f0) / self.sigma))
             if self.inference == "pattern":
-                curves.append([np.zeros_like(f0) if f == 1.0 else
-                               (f1 - f0) / self.sigma if f == REFERENCE_FACTOR else
+                curves.append([(f1 - f0) / self.sigma if f == REFERENCE_FACTOR else
                                (expected_features(inst, Scenario((Fault(path, f),), cond),
                                                   fs).values - f0) / self.sigma
-                               for f in PATTERN_FACTORS])
+                               for f in self.factors])
         self.curves = np.array(curves) if curves else None
         S = np.abs(np.array([s for _, s in sens]))
         self.rules = []
@@ -224,9 +331,84 @@ class FuzzyDiagnoser(RecordingDiagnoser):
                 "sensitivity": [float(v) for v in s]})
         self.smooth = smooth
         self.pair_penalty = PAIR_PENALTY
+        self.healthy_residuals = (resid / self.sigma)[:, smooth]
+        self._whitener = self._curves_t = None
         if self.inference == "pattern":
+            if self.metric == "auto":
+                self.metric, self.metric_nll = self._choose_metric(train)
             self.pair_penalty = self._fitted_pair_penalty(train)
         return self
+
+    def _choose_metric(self, train: xr.Dataset) -> tuple[str, dict[str, float]]:
+        """The distance (diagonal or whitened) with the smaller cross-validated negative
+        log-likelihood of the training cases' true labels (single faults and healthy), each
+        at its best temperature: the operating-condition groups are split into
+        :data:`METRIC_FOLDS` folds; per fold the normal behaviour (baseline, σ, healthy
+        residual covariance) is refitted without the fold, the model's fault shifts are
+        rescaled to the fold's σ, and the fold's cases are scored.  Fewer than two groups of
+        healthy cases per fold: diagonal."""
+        from .protocol import fit_temperature
+
+        labels = [str(v) for v in train["label"].values]
+        known = self.labels
+        rows = np.array([k for k, lb in enumerate(labels) if lb in known])
+        truth = np.array([known.index(labels[k]) for k in rows])
+        groups = train["group"].values[rows]
+        F = train["features"].values[rows]
+        Dall = _design(train["payload_kg"].values[rows], train["speed_m_s"].values[rows])
+        healthy = truth == len(known) - 1
+        ug = np.unique(groups)
+        hg = np.unique(groups[healthy])
+        if len(hg) < 2 * METRIC_FOLDS:
+            return "diagonal", {}
+        order = np.sort(ug)
+        shifts = self.curves * self.sigma  # physical feature shifts of the model
+        L = {m: np.empty((rows.size, len(known))) for m in ("diagonal", "whitened")}
+        for fold in np.array_split(order, METRIC_FOLDS):
+            held = np.isin(groups, fold)
+            h = healthy & ~held
+            coef, sigma, resid = _normal_behaviour(F[h], Dall[h], groups[h])
+            z = (F[held] - Dall[held] @ coef) / sigma
+            curves = shifts / sigma
+            W = healthy_whitener((resid / sigma)[:, self.smooth])
+            for m in L:
+                L[m][held] = -0.5 * self._single_r2(z, curves, W if m == "whitened" else None)
+        per_case = {}
+        for m, Lm in L.items():
+            Lm = Lm - Lm.max(axis=1, keepdims=True)
+            q = Lm / fit_temperature(Lm, truth)
+            q = q - np.log(np.exp(q).sum(axis=1, keepdims=True))
+            per_case[m] = -q[np.arange(truth.size), truth]
+        gain = per_case["diagonal"] - per_case["whitened"]
+        se = float(np.std(gain, ddof=1) / np.sqrt(gain.size))
+        nll = {m: float(v.mean()) for m, v in per_case.items()}
+        nll["standard_error"] = se
+        # the one-standard-error rule: the whitened distance (a covariance estimated from
+        # the healthy cases) only where it is better by more than the standard error of the
+        # paired difference
+        return ("whitened" if gain.mean() > se else "diagonal"), nll
+
+    def _single_r2(self, z: np.ndarray, curves: np.ndarray, W: np.ndarray | None
+                   ) -> np.ndarray:
+        """Squared distances to the fault curves and to healthy (last column)."""
+        zs = z[:, self.smooth]
+        C = curves[:, :, self.smooth]
+        if W is not None:
+            zs, C = zs @ W, C @ W
+        r2, _ = _nearest_on_curves(zs, C, np.asarray(self.factors))
+        return np.hstack([r2, np.sum(zs ** 2, axis=1)[:, None]])
+
+    def _coordinates(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The smooth features of ``z`` and the fault curves in the coordinates of the
+        distance: as they are (diagonal) or whitened by the healthy residual covariance."""
+        smooth = np.asarray(self.smooth, bool)
+        zs = np.atleast_2d(z)[:, smooth]
+        if self.metric != "whitened":
+            return zs, self.curves[:, :, smooth]
+        if self._whitener is None:
+            self._whitener = healthy_whitener(self.healthy_residuals)
+            self._curves_t = self.curves[:, :, smooth] @ self._whitener
+        return zs @ self._whitener, self._curves_t
 
     def _fitted_pair_penalty(self, train: xr.Dataset) -> float:
         """The largest gain of the best double-fault rule over the true single-fault rule,
@@ -277,37 +459,18 @@ class FuzzyDiagnoser(RecordingDiagnoser):
     def _pattern(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Distance of each observation to each fault curve (last column: healthy) and the
         severity at the nearest point, shapes (n_cases, n_rules + 1)."""
-        smooth = np.asarray(self.smooth, bool)
-        zs = np.where(smooth, z, 0.0)
-        C = np.where(smooth, self.curves, 0.0)  # (R, K, n)
-        facs = np.asarray(PATTERN_FACTORS)
-        n_case, n_rule = z.shape[0], C.shape[0]
-        dist = np.empty((n_case, n_rule + 1))
-        sev = np.zeros((n_case, n_rule + 1))
-        for r in range(n_rule):
-            best = np.full(n_case, np.inf)
-            for k in range(len(facs) - 1):
-                a, b = C[r, k], C[r, k + 1]
-                d = b - a
-                dd = float(d @ d)
-                t = np.clip(((zs - a) @ d) / dd, 0.0, 1.0) if dd > 0 else np.zeros(n_case)
-                pt = a[None, :] + t[:, None] * d[None, :]
-                r2 = np.sum((zs - pt) ** 2, axis=1)
-                better = r2 < best
-                best = np.where(better, r2, best)
-                sev[:, r] = np.where(better, 1 - (facs[k] + t * (facs[k + 1] - facs[k])),
-                                     sev[:, r])
-            dist[:, r] = np.sqrt(best)
-        dist[:, -1] = np.linalg.norm(zs, axis=1)
-        return dist, sev
+        zs, C = self._coordinates(z)
+        r2, sev = _nearest_on_curves(zs, C, np.asarray(self.factors))
+        dist = np.hstack([np.sqrt(r2), np.linalg.norm(zs, axis=1)[:, None]])
+        return dist, np.hstack([sev, np.zeros((zs.shape[0], 1))])
 
     def _pairs(self, z: np.ndarray) -> tuple[list[str], np.ndarray, np.ndarray]:
         """Labels ``a+b``, residual distances (n_cases, n_pairs) and the two severities
         (n_cases, n_pairs, 2) of the double-fault rules."""
-        smooth = np.asarray(self.smooth, bool)
-        zs = np.where(smooth, z, 0.0)
-        k_ref = PATTERN_FACTORS.index(REFERENCE_FACTOR)
-        S = np.where(smooth, self.curves[:, k_ref], 0.0)  # (R, n)
+        zs, _ = self._coordinates(z)
+        S = np.array([r["sensitivity"] for r in self.rules])[:, np.asarray(self.smooth, bool)]
+        if self.metric == "whitened":
+            S = S @ self._whitener  # the shifts at half value, (R, n)
         names = [r["label"] for r in self.rules]
         G = S @ S.T
         Y = zs @ S.T  # (cases, R)
@@ -368,7 +531,9 @@ class FuzzyDiagnoser(RecordingDiagnoser):
                             ds["speed_m_s"].values)
         if self.inference == "pattern":
             logit, _, labels = self._pattern_logits(z)
-            return logit, labels
+            # up to a constant per case: the best rule at 0, so that a floor on very
+            # unlikely classes (cross-fitting) never reaches the likely ones
+            return logit - logit.max(axis=1, keepdims=True), labels
         deg = self.firing(z)
         with np.errstate(divide="ignore"):
             return np.log(deg / deg.sum(axis=1, keepdims=True)), self.labels
@@ -417,7 +582,10 @@ class FuzzyDiagnoser(RecordingDiagnoser):
                 "sigma": self.sigma.tolist(), "rules": self.rules,
                 "reference": self.reference, "temperature": self.temperature,
                 "inference": self.inference, "smooth": [bool(v) for v in self.smooth],
-                "pair_penalty": self.pair_penalty,
+                "pair_penalty": self.pair_penalty, "metric": self.metric,
+                "metric_nll": self.metric_nll, "factors": list(self.factors),
+                "healthy_residuals": None if self.healthy_residuals is None
+                else self.healthy_residuals.tolist(),
                 "curves": None if self.curves is None else self.curves.tolist(),
                 "novelty": None if self.novelty is None else self.novelty.to_dict()}
 
@@ -436,6 +604,18 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         out.rules = list(doc["rules"])
         out.reference = dict(doc.get("reference", {}))
         out.pair_penalty = float(doc.get("pair_penalty", PAIR_PENALTY))
+        metric = doc.get("metric", "diagonal")
+        if metric not in METRICS[1:]:
+            raise InputError(f"diagnoser file: 'metric' must be diagonal or whitened, got "
+                             f"{metric!r}")
+        out.metric = metric
+        out.metric_nll = {str(k): float(v) for k, v in (doc.get("metric_nll") or {}).items()}
+        out.factors = tuple(float(f) for f in doc.get("factors", PATTERN_FACTORS))
+        if doc.get("healthy_residuals") is not None:
+            out.healthy_residuals = np.asarray(doc["healthy_residuals"], float)
+        if metric == "whitened" and out.healthy_residuals is None:
+            raise InputError("diagnoser file: a whitened fuzzy diagnoser needs "
+                             "'healthy_residuals'")
         if doc.get("novelty") is not None:
             from .novelty import NoveltyTest
 
