@@ -119,6 +119,18 @@ def test_whitened_confidences_are_the_bayes_posterior_of_two_gaussian_classes(tm
     np.testing.assert_allclose(back.log_confidences(as_dataset(X))[0], L, atol=1e-9)
 
 
+def test_a_diagnoser_file_with_a_bad_metric_is_refused():
+    rng = np.random.default_rng(5)
+    doc = two_class_diagnoser(np.ones(3), rng.standard_normal((10, 3)), "whitened").to_dict()
+    with pytest.raises(InputError, match="'metric' must be diagonal or whitened, got 'auto'"):
+        FuzzyDiagnoser.from_dict({**doc, "metric": "auto"})
+    with pytest.raises(InputError, match="a whitened fuzzy diagnoser needs 'healthy_residuals'"):
+        FuzzyDiagnoser.from_dict({**doc, "healthy_residuals": None})
+    # a file written before the metric existed is read as the diagonal distance
+    old = {k: v for k, v in doc.items() if k not in ("metric", "healthy_residuals")}
+    assert FuzzyDiagnoser.from_dict(old).metric == "diagonal"
+
+
 def test_whitening_calibrates_where_the_diagonal_distance_does_not():
     # the same two classes, 4000 labelled draws: the temperature fitted by maximum likelihood
     # is 1 for the exact posterior (whitened), far from 1 for the distance that ignores the
