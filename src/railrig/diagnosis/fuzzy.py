@@ -224,6 +224,13 @@ class FuzzyDiagnoser(RecordingDiagnoser):
     ----------
     n_terms : int
         Features per rule.
+    temperature : float
+        Calibration temperature of the confidences (1: none).
+    inference : {"rules", "pattern"}
+        A few terms per rule, or every smooth feature against each fault curve.
+    metric : {"diagonal", "whitened", "auto"}
+        Distance of the pattern inference (see the module docstring); ``"auto"`` chooses
+        one of the two in :meth:`fit` by cross-validation on the training set.
     """
 
     kind = "fuzzy"
