@@ -63,11 +63,22 @@ def paths(model: str, field: str) -> list[str]:
                             components=(2,))
 
 
-def build(model: str, d: Path, drive: str, base: int = 101) -> list[Path]:
+HELDOUT_CONDITIONS = 5  # operating conditions per held-out set (the sets of the docs' tables)
+
+
+def family(base: int, conditions: int = HELDOUT_CONDITIONS) -> str:
+    """File-name tag of a held-out family: ``-sSEED`` unless the seed is 101, ``-cN`` unless
+    the sets have the default number of operating conditions."""
+    return ("" if base == 101 else f"-s{base}") + (
+        "" if conditions == HELDOUT_CONDITIONS else f"-c{conditions}")
+
+
+def build(model: str, d: Path, drive: str, base: int = 101,
+          conditions: int = HELDOUT_CONDITIONS) -> list[Path]:
     """The training set and the held-out sets of seeds ``base``, ``base + 1``, ``base + 2``
-    (the files of the first family, 101, carry no seed in their names)."""
+    with ``conditions`` operating conditions each (file names tagged by :func:`family`)."""
     tag = "" if drive == "track" else "-random"
-    fam = "" if base == 101 else f"-s{base}"
+    fam = family(base, conditions)
     out = {k: d / f"{model}{tag}-{k}{'' if k == 'train' else fam}.nc"
            for k in ("train", "dampers", "springs", "doubles")}
     if drive == "track":
@@ -82,12 +93,14 @@ def build(model: str, d: Path, drive: str, base: int = 101) -> list[Path]:
         "train": ["--preset", "vertical-suspension", "--healthy", "3",
                   "--severities", "0.3:0.8", "--draws", "2", "--seed", "1",
                   *TRAIN_SCATTER[drive]],
-        "dampers": ["--candidates", *paths(model, "c"), "--conditions", "5", "--healthy",
-                    "2", "--severities", "0.5", "--seed", str(base), *TEST_SCATTER],
-        "springs": ["--candidates", *paths(model, "k"), "--conditions", "5", "--healthy",
-                    "0", "--severities", "0.7", "--seed", str(base + 1), *TEST_SCATTER],
-        "doubles": ["--candidates", SINGLE[model], "--conditions", "5", "--healthy",
-                    "0", "--severities", "0.5", "--seed", str(base + 2), *TEST_SCATTER,
+        "dampers": ["--candidates", *paths(model, "c"), "--conditions", str(conditions),
+                    "--healthy", "2", "--severities", "0.5", "--seed", str(base), *TEST_SCATTER],
+        "springs": ["--candidates", *paths(model, "k"), "--conditions", str(conditions),
+                    "--healthy", "0", "--severities", "0.7", "--seed", str(base + 1),
+                    *TEST_SCATTER],
+        "doubles": ["--candidates", SINGLE[model], "--conditions", str(conditions),
+                    "--healthy", "0", "--severities", "0.5", "--seed", str(base + 2),
+                    *TEST_SCATTER,
                     *[a for p in PAIRS[model] for a in ("--pair", p)]],
     }
     for kind, args in jobs.items():
@@ -97,13 +110,14 @@ def build(model: str, d: Path, drive: str, base: int = 101) -> list[Path]:
     return [out[k] for k in ("train", "dampers", "springs", "doubles")]
 
 
-def main(d: Path, drive: str, base: int = 101, build_only: bool = False) -> None:
+def main(d: Path, drive: str, base: int = 101, build_only: bool = False,
+         conditions: int = HELDOUT_CONDITIONS) -> None:
     d.mkdir(parents=True, exist_ok=True)
     for model in PAIRS:
-        train, *tests = build(model, d, drive, base)
+        train, *tests = build(model, d, drive, base, conditions)
         if build_only:
             continue
-        fam = "" if base == 101 else f"-s{base}"
+        fam = family(base, conditions)
         plot = d / f"{model}{'' if drive == 'track' else '-random'}{fam}-reliability.png"
         # three networks and three calibration folds keep the run within its budget
         opts = [] if drive == "track" else ["--members", "3", "--folds", "3"]
@@ -124,6 +138,12 @@ if __name__ == "__main__":
     ap.add_argument("--heldout-seed", type=int, default=101, metavar="SEED",
                     help="first seed of the held-out family (default 101; the sets use SEED, "
                     "SEED+1, SEED+2)")
+    ap.add_argument("--heldout-conditions", type=int, default=HELDOUT_CONDITIONS, metavar="N",
+                    help="operating conditions per held-out set (default "
+                    f"{HELDOUT_CONDITIONS}: 70 coach damper cases; 20 gives 280, enough to "
+                    "show an ECE of 0.05, whose sampling null is ~0.05-0.1 on 70 cases)")
     ap.add_argument("--build-only", action="store_true", help="build the sets, do not evaluate")
     ns = ap.parse_args()
-    main(Path(ns.dir), ns.drive, ns.heldout_seed, ns.build_only)
+    if ns.heldout_conditions < 1:
+        ap.error(f"--heldout-conditions must be at least 1, got {ns.heldout_conditions}")
+    main(Path(ns.dir), ns.drive, ns.heldout_seed, ns.build_only, ns.heldout_conditions)

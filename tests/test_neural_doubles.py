@@ -13,8 +13,14 @@ import railrig
 from gallery import corner_feature_set
 from railrig import diagnosis as D
 from railrig.cli import main
+from railrig.diagnosis import features as F
 from railrig.diagnosis.evaluation import faulty_elements
-from railrig.diagnosis.neural import element_hypotheses, hypothesis_confidences
+from railrig.diagnosis.faults import Fault, OperatingCondition, Scenario
+from railrig.diagnosis.neural import (
+    element_hypotheses,
+    hypothesis_confidences,
+    superposed_pairs,
+)
 from railrig.diagnosis.protocol import score
 from railrig.errors import InputError
 
@@ -143,3 +149,109 @@ def test_cli_train_with_element_outputs(train, tmp_path, capsys):
     assert rc == 0
     capsys.readouterr()
     assert D.NeuralDiagnoser.load(saved).output == "elements"
+
+
+def _by_hand_set():
+    """Two operating groups with healthy cases and single faults of three elements: features
+    are random numbers, so superposition can be checked by hand."""
+    import xarray as xr
+
+    rng = np.random.default_rng(11)
+    labels = ["healthy", "healthy", "a", "b", "c", "healthy", "a", "b", "b"]
+    group = [0, 0, 0, 0, 0, 1, 1, 1, 1]
+    X = rng.standard_normal((len(labels), 4))
+    return xr.Dataset({"features": (("case", "feature"), X)},
+                      coords={"label": ("case", labels), "group": ("case", group),
+                              "payload_kg": ("case", 1000.0 * np.array(group) + 500.0),
+                              "speed_m_s": ("case", 30.0 + np.array(group)),
+                              "feature": [f"f{k}" for k in range(4)]})
+
+
+def test_superposed_pairs_are_the_sum_of_shifts_over_the_healthy_mean():
+    ds = _by_hand_set()
+    X = ds["features"].values
+    Fs, labels, p, v = superposed_pairs(ds, exclude={frozenset(("a", "c"))}, seed=3)
+    # as many per group as the group has single faults (3 and 3)
+    assert len(labels) == 6 and Fs.shape == (6, 4)
+    assert set(labels) <= {"a+b", "b+c"}   # a+c excluded; group 1 has no c
+    for x, lb, pk in zip(Fs, labels, p, strict=True):
+        g = 0 if pk == 500.0 else 1
+        rows = np.flatnonzero(ds["group"].values == g)
+        ref = X[rows[ds["label"].values[rows] == "healthy"]].mean(axis=0)
+        a, b = lb.split("+")
+        # one case of each element of the same group: x_a + x_b - mean healthy, by hand
+        # (three additions of O(1) numbers: rounding 1e-15, 1e-12 leaves 1000x margin)
+        cands = [X[i] + X[j] - ref for i in rows[ds["label"].values[rows] == a]
+                 for j in rows[ds["label"].values[rows] == b]]
+        assert min(np.abs(c - x).max() for c in cands) < 1e-12
+    assert (v[p == 500.0] == 30.0).all() and (v[p == 1500.0] == 31.0).all()
+    # every pair excluded: nothing made
+    none = superposed_pairs(ds, exclude={frozenset(x) for x in (("a", "b"), ("a", "c"),
+                                                                 ("b", "c"))})
+    assert none[0].shape == (0, 4) and none[1] == []
+
+
+def test_fault_shifts_add_to_first_order_on_the_exact_route(coach):
+    # the superposition's premise: x(a+b) - x(a) - x(b) + x(0) is the second-order term of
+    # the features in the two parameters, so halving both losses divides it by about 4
+    fs = corner_feature_set(coach)
+    cond = OperatingCondition(payload_kg=4000.0, speed_m_s=30.0)
+    a, b = CANDIDATES[0], CANDIDATES[5]     # a secondary damper and a secondary spring
+
+    def x(*faults):
+        return F.expected_features(coach, Scenario(tuple(Fault(p, f) for p, f in faults),
+                                                     cond), fs).values
+
+    x0 = x()
+    rem = {s: np.linalg.norm(x((a, 1 - s), (b, 1 - s)) - x((a, 1 - s)) - x((b, 1 - s)) + x0)
+           for s in (0.05, 0.1)}
+    # measured while writing the test: ratio 4.34 (second order: 4, with a third-order
+    # correction of relative size O(s) = 0.1-0.2); [3, 6] is far from the ratio 2 of a
+    # first-order remainder
+    assert 3.0 < rem[0.1] / rem[0.05] < 6.0
+    # and small against the shift of the weaker fault (measured 0.7 % at 10 % lost)
+    assert rem[0.1] < 0.05 * np.linalg.norm(x((b, 0.9)) - x0)
+
+
+def test_superposition_names_unseen_pairs_from_single_faults_only(train, heldout):
+    single = train.isel(case=np.flatnonzero(["+" not in str(v)
+                                             for v in train["label"].values]))
+    unseen = sorted({str(v) for v in heldout["label"].values if "+" in str(v)})
+    nn = D.NeuralDiagnoser(seed=0, n_members=2, output="elements", superpose=True,
+                           exclude_pairs=unseen).fit(single)
+    assert nn.exclude_pairs == sorted("+".join(sorted(faulty_elements(p))) for p in unseen)
+    s = score(nn, heldout, "superposed", "heldout")
+    # 36 double faults of 9 pairs that are neither in the training set nor superposed.
+    # Measured while writing the test: 0.667 (24 of 36) with seeds 0 and 1. Required: at
+    # least 0.5, 2 binomial standard deviations (0.079) below; single faults and healthy
+    # cases keep top-1 1.00 (28 cases): at most one answer may move
+    assert s.n_double == 36 and s.double_top2 >= 0.5
+    assert s.top1 >= 1 - 1 / 28
+    with pytest.raises(InputError, match="need output='elements'"):
+        D.NeuralDiagnoser(superpose=True)
+
+
+def test_superposition_is_kept_on_file(train, tmp_path):
+    nn = D.NeuralDiagnoser(seed=0, output="elements", superpose=True,
+                           exclude_pairs=["secondary_2R.c[2]+secondary_1L.c[2]"]).fit(train)
+    nn.save(tmp_path / "nn.pkl")
+    back = D.load_diagnoser(tmp_path / "nn.pkl")
+    assert back.superpose and back.exclude_pairs == ["secondary_1L.c[2]+secondary_2R.c[2]"]
+
+
+def test_cli_superpose_pairs(train, heldout, tmp_path, capsys):
+    D.save_dataset(train, tmp_path / "train.nc")
+    D.save_dataset(heldout, tmp_path / "pairs.nc")
+    rc = main(["evaluate", str(tmp_path / "train.nc"), "--test", str(tmp_path / "pairs.nc"),
+               "--diagnoser", "neural", "--neural-output", "elements", "--superpose-pairs",
+               "--members", "1", "--folds", "3", "--save", str(tmp_path / "saved")])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "(36)" in next(s for s in out.splitlines() if s.startswith("pairs"))
+    saved = D.NeuralDiagnoser.load(tmp_path / "saved" / "neural.pkl")
+    # the held-out pairs were never superposed in training
+    assert set(saved.exclude_pairs) == {"+".join(sorted(faulty_elements(str(v))))
+                                        for v in heldout["label"].values if "+" in str(v)}
+    assert main(["evaluate", str(tmp_path / "train.nc"), "--test", str(tmp_path / "pairs.nc"),
+                 "--diagnoser", "neural", "--superpose-pairs"]) == 2
+    assert "needs --neural-output elements" in capsys.readouterr().err

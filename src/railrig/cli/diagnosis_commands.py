@@ -411,6 +411,16 @@ def _add_neural_output_argument(p) -> None:
                    "default) or 'elements' (one 'is this element faulty' output per "
                    "candidate, which names pairs not trained on; train with some --pair "
                    "double faults)")
+    p.add_argument("--superpose-pairs", action="store_true",
+                   help="with --neural-output elements: also train on double faults made by "
+                   "superposing the single faults of each operating condition (x_a + x_b - "
+                   "healthy mean; 'evaluate' never makes the pairs of its held-out sets)")
+
+
+def _check_superpose(args) -> None:
+    if args.superpose_pairs and args.neural_output != "elements":
+        raise InputError("--superpose-pairs needs --neural-output elements (a softmax over "
+                         "classes cannot name pairs it was not trained on)")
 
 
 def cmd_train(args) -> int:
@@ -428,8 +438,10 @@ def cmd_train(args) -> int:
         raise InputError(f"--repeats must be >= 0, got {args.repeats}")
     trainers = {}
     if "neural" in kinds:
+        _check_superpose(args)
         trainers["neural"] = lambda train: NeuralDiagnoser(
-            seed=args.seed, output=args.neural_output).fit(train)
+            seed=args.seed, output=args.neural_output,
+            superpose=args.superpose_pairs).fit(train)
     if "fuzzy" in kinds:
         model = _training_model(args, ds)
         trainers["fuzzy"] = lambda train: FuzzyDiagnoser().fit(train, model)
@@ -501,8 +513,13 @@ def cmd_evaluate(args) -> int:
     model = _training_model(args, train)
     trainers = {}
     if args.diagnoser in ("neural", "both"):
+        _check_superpose(args)
+        # the pairs of the held-out sets stay unseen: never made by superposition
+        unseen = sorted({str(v) for ds in (*tests.values(), *novel.values())
+                         for v in ds["label"].values if "+" in str(v)})
         trainers["neural"] = lambda t: NeuralDiagnoser(
-            seed=args.seed, n_members=args.members, output=args.neural_output).fit(t)
+            seed=args.seed, n_members=args.members, output=args.neural_output,
+            superpose=args.superpose_pairs, exclude_pairs=unseen).fit(t)
     if args.diagnoser in ("fuzzy", "both"):
         trainers["fuzzy"] = lambda t: FuzzyDiagnoser(inference=args.fuzzy_inference).fit(
             t, model)

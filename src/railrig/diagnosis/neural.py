@@ -63,7 +63,8 @@ from ..errors import InputError
 from .evaluation import FORMAT, Diagnosis, RecordingDiagnoser, Suspect, faulty_elements, temper
 from .faults import HEALTHY
 
-__all__ = ["NeuralDiagnoser", "OUTPUTS", "ALPHA", "element_hypotheses", "hypothesis_confidences"]
+__all__ = ["NeuralDiagnoser", "OUTPUTS", "ALPHA", "element_hypotheses", "hypothesis_confidences",
+           "superposed_pairs"]
 
 OUTPUTS = ("classes", "elements")  # softmax over fault labels, or one logistic per element
 #: default L2 penalty of the classifier per output.  The element outputs need the stronger
@@ -122,6 +123,72 @@ def hypothesis_confidences(element_p: np.ndarray) -> np.ndarray:
     return Q / Q.sum(axis=1, keepdims=True)
 
 
+def superposed_pairs(train: xr.Dataset, per_group: int | None = None, *,
+                     exclude: set[frozenset[str]] | frozenset[frozenset[str]] = frozenset(),
+                     seed: int = 0) -> tuple[np.ndarray, list[str], np.ndarray, np.ndarray]:
+    """Double-fault cases made from the single faults of a training set by superposition.
+
+    Within one operating-condition group every case shares the condition's scatter draws
+    (tolerances, drift, payload, speed, sensor gains), so ``x_a − x̄_h`` is the shift of
+    element ``a``'s fault under that condition (``x̄_h`` the mean of the group's healthy
+    cases).  To first order in the parameters the shifts of two faults add (the first-order
+    Taylor term of the features in the parameter vector is linear), so
+    ``x_ab ≈ x̄_h + (x_a − x̄_h) + (x_b − x̄_h) = x_a + x_b − x̄_h``; the random error of such
+    a case has ``2 + 1/n_h`` times the variance of a recorded one.  On the coach's random
+    test (exact features, 50 % + 50 % lost, docs/diagnosis-and-sweeps.md §6) the
+    second-order remainder ``‖s_ab − s_a − s_b‖`` is small against the weaker fault's own
+    shift ``‖s_b‖`` (both in units of the healthy scatter).
+
+    Parameters
+    ----------
+    train : xarray.Dataset
+        A labelled dataset with healthy cases and single faults in the same groups.
+    per_group : int, optional
+        Pairs drawn per group (default: as many as the group's single-fault cases).  Each
+        draw is a pair of two different elements chosen uniformly among the pairs the group
+        can make (never one in ``exclude``), then one case of each element.
+    exclude : set of frozenset of str
+        Pairs (as sets of element labels) never made, e.g. the held-out pairs.
+    seed : int
+        Seed of the draws.
+
+    Returns
+    -------
+    (features, labels, payload_kg, speed_m_s)
+        Arrays of the made cases (labels ``"a+b"`` in the training set's element order).
+    """
+    labels = np.array([str(v) for v in train["label"].values])
+    groups = train["group"].values
+    X = np.asarray(train["features"].values, float)
+    rng = np.random.default_rng([int(seed), 23])
+    out_x, out_l, out_p, out_v = [], [], [], []
+    for g in np.unique(groups):
+        rows = np.flatnonzero(groups == g)
+        healthy = rows[labels[rows] == HEALTHY]
+        single = {}
+        for k in rows:
+            if len(faulty_elements(labels[k])) == 1:
+                single.setdefault(labels[k], []).append(k)
+        if not len(healthy) or len(single) < 2:
+            continue
+        names = sorted(single)
+        pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]
+                 if frozenset((a, b)) not in exclude]
+        if not pairs:
+            continue
+        n = sum(len(v) for v in single.values()) if per_group is None else int(per_group)
+        ref = X[healthy].mean(axis=0)
+        for j in rng.integers(0, len(pairs), n):
+            a, b = pairs[j]
+            ka, kb = rng.choice(single[a]), rng.choice(single[b])
+            out_x.append(X[ka] + X[kb] - ref)
+            out_l.append(f"{a}+{b}")
+            out_p.append(float(train["payload_kg"].values[ka]))
+            out_v.append(float(train["speed_m_s"].values[ka]))
+    width = X.shape[1]
+    return (np.array(out_x).reshape(-1, width), out_l, np.array(out_p), np.array(out_v))
+
+
 MIN_SEVERITY_CASES = 3  # fewer faulty cases of a label: its severity is their mean
 
 
@@ -155,6 +222,12 @@ class NeuralDiagnoser(RecordingDiagnoser):
         its own, known only if it was trained).  ``"elements"``: one logistic output per
         candidate element (binary relevance, see the module docstring); the suspects are
         ``healthy``, every element and every pair of elements.
+    superpose : bool
+        ``output="elements"``: add double faults made by superposing the training set's
+        single faults within each operating condition (:func:`superposed_pairs`, as many
+        per group as the group has single faults) to the classifier's training cases.
+    exclude_pairs : iterable of str, optional
+        Pairs (labels ``"a+b"``) never made by superposition, e.g. those of held-out sets.
     """
 
     kind = "neural"
@@ -164,9 +237,16 @@ class NeuralDiagnoser(RecordingDiagnoser):
                  seed: int = 0,
                  max_iter: int = 2000, severity_alpha: float = 1.0,
                  severity_hidden: tuple[int, ...] = (16,), n_members: int = 1,
-                 temperature: float = 1.0, output: str = "classes"):
+                 temperature: float = 1.0, output: str = "classes", superpose: bool = False,
+                 exclude_pairs=()):
         if output not in OUTPUTS:
             raise InputError(f"output must be one of {', '.join(OUTPUTS)}, got {output!r}")
+        if superpose and output != "elements":
+            raise InputError("superposed pairs need output='elements' (a softmax over classes "
+                             "cannot name the pairs it was not trained on)")
+        self.superpose = bool(superpose)
+        self.exclude_pairs = sorted({"+".join(sorted(faulty_elements(str(p))))
+                                     for p in exclude_pairs})
         self.hidden = tuple(int(h) for h in hidden)
         self.alpha = float(ALPHA[output] if alpha is None else alpha)
         self.severity_alpha = float(severity_alpha)
@@ -218,6 +298,16 @@ class NeuralDiagnoser(RecordingDiagnoser):
                 if (Y.sum(axis=0) == len(y)).any():
                     raise InputError("training set: an element is faulty in every case; "
                                      "give healthy cases and other faults too")
+                if self.superpose:
+                    Fs, ls, ps, vs = superposed_pairs(
+                        train, exclude={faulty_elements(p) for p in self.exclude_pairs},
+                        seed=self.seed)
+                    if not ls:
+                        raise InputError("superposed pairs need healthy cases and single "
+                                         "faults of two elements in one operating condition")
+                    X = np.vstack([X, _inputs(Fs, ps, vs)])
+                    Y = np.vstack([Y, [[e in faulty_elements(t) for e in self.elements]
+                                       for t in ls]])
                 self.classifier = [m.fit(X, Y) for _, m in members]
             elif len(members) == 1:
                 self.classifier = members[0][1].fit(X, y)
@@ -348,6 +438,7 @@ class NeuralDiagnoser(RecordingDiagnoser):
                "severity_hidden": self.severity_hidden, "classifier": self.classifier,
                "n_members": self.n_members, "temperature": self.temperature,
                "output": self.output, "elements": self.elements,
+               "superpose": self.superpose, "exclude_pairs": self.exclude_pairs,
                "regressors": self.regressors, "baseline": self.baseline,
                "feature_names": self.feature_names,
                "feature_set": self.feature_set, "labels": self.labels,
@@ -377,7 +468,8 @@ class NeuralDiagnoser(RecordingDiagnoser):
                              "regressor for all labels): retrain it")
         out = cls(doc["hidden"], doc["alpha"], doc["seed"], doc["max_iter"],
                   doc["severity_alpha"], doc["severity_hidden"], doc.get("n_members", 1),
-                  doc.get("temperature", 1.0), doc.get("output", "classes"))
+                  doc.get("temperature", 1.0), doc.get("output", "classes"),
+                  doc.get("superpose", False), doc.get("exclude_pairs", ()))
         out.elements = list(doc.get("elements", []))
         out.classifier, out.regressors = doc["classifier"], doc["regressors"]
         out.baseline = doc["baseline"]
