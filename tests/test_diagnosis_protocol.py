@@ -206,6 +206,29 @@ def test_ece_sampling_against_monte_carlo():
     assert np.mean(est) == pytest.approx(np.sqrt(0.25 / 400), rel=0.05)
 
 
+def test_temperature_is_bounded_by_the_data_when_every_answer_is_right():
+    from railrig.diagnosis.protocol import fit_temperature
+
+    rng = np.random.default_rng(5)
+    n = 200
+    L = np.log(rng.dirichlet(np.ones(4), n))
+    truth = np.argmax(L, axis=1)           # every best answer right: NLL falls as T -> 0
+    T = fit_temperature(L, truth)
+    Q = temper(np.exp(L), T)
+    # not the search's lower end (0.05) but where the mean best confidence is Laplace's
+    # (n + 1)/(n + 2); brentq to 1e-10 in ln T: the mean is met to ~1e-10, 1e-8 leaves margin
+    assert abs(np.log(T) - np.log(0.05)) > 0.01
+    assert Q.max(axis=1).mean() == pytest.approx((n + 1) / (n + 2), abs=1e-8)
+    # with wrong answers the likelihood has its minimum inside: T is that minimum (a grid
+    # over ln T at 1e-3 spacing agrees to its spacing; the cap does not bind)
+    wrong = truth.copy()
+    wrong[:60] = (wrong[:60] + 1) % 4
+    T2 = fit_temperature(L, wrong)
+    grid = np.exp(np.arange(np.log(0.05), np.log(50.0), 1e-3))
+    nll = [-np.mean(np.log(temper(np.exp(L), t)[np.arange(n), wrong])) for t in grid]
+    assert abs(np.log(T2) - np.log(grid[int(np.argmin(nll))])) < 2e-3
+
+
 def test_condition_folds_cover_each_condition_once(family_a):
     from railrig.diagnosis.protocol import condition_folds
 

@@ -68,11 +68,24 @@ def _softmax(logit: np.ndarray, temperature: float) -> np.ndarray:
     return q / q.sum(axis=1, keepdims=True)
 
 
+AT_BOUND = 1e-3  # ln T this close to the search's lower end: the likelihood has no minimum
+
+
 def fit_temperature(log_confidence: np.ndarray, truth_column: np.ndarray) -> float:
     """The temperature ``T`` minimising the mean negative log-likelihood of the true labels,
     ``−mean ln softmax(L / T)[truth]`` (Guo et al., ICML 2017, §4.2), over
-    ``0.05 ≤ T ≤ 10⁴`` (bounded scalar search on ``ln T``)."""
-    from scipy.optimize import minimize_scalar
+    ``0.05 ≤ T ≤ 10⁴`` (bounded scalar search on ``ln T``).
+
+    Where the likelihood has no interior minimum towards sharp confidences — every answer
+    right, so sharper is always more likely and the search would stop at its lower end, a
+    property of the search and not of the data — ``T`` is instead the one at which the
+    mean best confidence equals ``(k + 1)/(n + 2)``, k of the n best answers right (all of
+    them, here).  That is Laplace's rule of succession, the posterior mean of the accuracy
+    under a uniform prior (E. T. Jaynes, *Probability Theory: The Logic of Science*,
+    Cambridge UP 2003, ch. 18), and a calibrated diagnoser's mean confidence is its
+    accuracy: n right answers support a confidence of ``(n + 1)/(n + 2)``, not 1.
+    """
+    from scipy.optimize import brentq, minimize_scalar
 
     L = np.asarray(log_confidence, float)
     cols = np.asarray(truth_column, int)
@@ -84,8 +97,19 @@ def fit_temperature(log_confidence: np.ndarray, truth_column: np.ndarray) -> flo
         Q = _softmax(L, math.exp(log_t))
         return float(-np.mean(np.log(np.maximum(Q[rows, cols], 1e-300))))
 
-    best = minimize_scalar(nll, bounds=(math.log(0.05), math.log(1e4)), method="bounded")
-    return float(math.exp(best.x))
+    lo, hi = math.log(0.05), math.log(1e4)
+    best = minimize_scalar(nll, bounds=(lo, hi), method="bounded").x
+    if best - lo < AT_BOUND:
+        right = int(np.sum(np.argmax(L, axis=1) == cols))
+        cap = (right + 1.0) / (len(cols) + 2.0)
+
+        def excess(log_t: float) -> float:  # mean best confidence over the cap; falls with T
+            return float(_softmax(L, math.exp(log_t)).max(axis=1).mean()) - cap
+
+        sharpest = math.log(1e-6)
+        if excess(sharpest) > 0 > excess(hi):
+            best = brentq(excess, sharpest, hi, xtol=1e-10)
+    return float(math.exp(best))
 
 
 def calibrate(diagnoser, ds: xr.Dataset) -> float:
