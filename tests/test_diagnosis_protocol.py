@@ -91,6 +91,55 @@ def test_mirror_faults_are_indistinguishable_with_centre_line_sensors(coach, cor
     assert all(groups[p.split(".", 1)[1]] == {p.split(".", 1)[1]} for p in DAMPERS)
 
 
+def test_pair_of_mirror_dampers_looks_like_one_of_them_with_centre_line_sensors(coach,
+                                                                               corner_set):
+    from railrig.diagnosis.evaluation import Diagnosis, Suspect
+    from railrig.diagnosis.protocol import pair_distinguishability, score
+
+    centre = F.FeatureSet(channels=("a_floor_front_z", "a_floor_rear_z", "a_bogie_1_z",
+                                    "a_bogie_2_z"), bands=corner_set.bands,
+                          pairs=(("a_bogie_1_z", "a_floor_front_z"),
+                                 ("a_bogie_2_z", "a_floor_rear_z")), frequency_step_hz=0.05)
+    kw = dict(candidates=DAMPERS, n_conditions=4, severities=(0.5,), per_severity=False,
+              healthy=3, seed=5, tolerance=0.03, noise=(0.01, 0.05), payload_kg=(3000, 3000),
+              speed_m_s=(30.0, 32.0))  # the scatter of a training set: 3 % tolerances
+    mirror, cross = "secondary_1L.c[2]+secondary_1R.c[2]", "secondary_1L.c[2]+secondary_2R.c[2]"
+    fz = D.FuzzyDiagnoser(inference="pattern").fit(
+        D.build_dataset(coach, feature_set=centre, **kw), coach)
+    out = pair_distinguishability(fz, coach, [mirror, cross])
+    # the coach is symmetric: on the centre line both mirror dampers act alike, so losing
+    # half of both looks like losing most of one of them (either one: measured 2.3 sigma
+    # from 1L's curve); dampers of different bogies match no single damper (10.4 sigma)
+    assert out["groups"][mirror] == {"secondary_1L.c[2]", "secondary_1R.c[2]"}
+    assert out["groups"][cross] == set() and out["nearest"][cross][1] >= 3
+    fk = D.FuzzyDiagnoser(inference="pattern").fit(
+        D.build_dataset(coach, feature_set=corner_set, **kw), coach)
+    assert pair_distinguishability(fk, coach, [mirror])["groups"][mirror] == set()
+    with pytest.raises(InputError, match="expected two candidates"):
+        pair_distinguishability(fz, coach, ["secondary_1L.c[2]+primary_1L.c[2]"])
+
+    # scoring: a missed mirror pair answered by one of its dampers is counted apart
+    class Answers:
+        temperature = 1.0
+
+        def __init__(self, firsts):
+            self.firsts = firsts
+
+        def diagnose_dataset(self, ds):
+            return [Diagnosis((Suspect(f, 0.9, 0.5), Suspect("healthy", 0.1, 0.0)), "test")
+                    for f in self.firsts]
+
+    import xarray as xr
+
+    ds = xr.Dataset(coords={"label": ("case", [mirror, mirror, cross]),
+                            "severity": ("case", [0.5, 0.5, 0.5])})
+    sc = score(Answers(["secondary_1R.c[2]", mirror, "secondary_2R.c[2]"]), ds, "t", "s",
+               pair_groups=out["groups"])
+    assert sc.n_double == 3 and sc.double_top2 == pytest.approx(1 / 3)
+    assert sc.double_indistinguishable == 1
+    assert sc.double_top2_distinguishable == pytest.approx(1 / 2)
+
+
 def test_calibration_fits_the_temperature_on_held_back_conditions(family_a):
     parts = D.split_by_condition(family_a, (0.7, 0.0, 0.3), seed=0)
     nn = D.NeuralDiagnoser(seed=0).fit(parts["train"])

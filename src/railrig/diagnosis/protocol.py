@@ -35,7 +35,13 @@ The protocol
    candidates are *indistinguishable* when ``min_α≥0 ‖s_a − α s_b‖ < 3`` in both directions
    (one fault at some severity produces the other's pattern to within the scatter).  A
    prediction inside the truth's group is counted apart (``indistinguishable``), not as a
-   miss, and the groups are printed.
+   miss, and the groups are printed.  **Pairs** (:func:`pair_distinguishability`): the
+   exact shift ``s_ab`` of both elements at half their value; a pair is indistinguishable
+   from a single fault ``c`` when ``min_α≥0 ‖s_ab − α s_c‖ < 3`` (``c`` at some severity
+   produces the pair's pattern to within the scatter, e.g. one element hidden by the
+   other).  A double fault whose first two suspects miss it but whose first suspect is
+   such a ``c`` is counted apart (``double_indistinguishable``), and ``double_top2*`` is
+   the top-2 share over the others.
 """
 
 from __future__ import annotations
@@ -56,7 +62,7 @@ from .novelty import FALSE_ALARM, NoveltyTest
 __all__ = ["calibrate", "fit_temperature", "cross_fit", "CrossFit", "condition_folds",
            "expected_calibration_error", "ece_sampling", "distinguishability", "score",
            "score_novel", "HeldOutScore", "NovelScore", "run_protocol", "ProtocolResult",
-           "plot_reliability", "DISTINGUISH_SIGMAS"]
+           "plot_reliability", "DISTINGUISH_SIGMAS", "pair_distinguishability"]
 
 DISTINGUISH_SIGMAS = 3.0  # pattern distance (in σ) below which two faults look alike
 
@@ -310,6 +316,75 @@ def distinguishability(fuzzy, *, threshold: float = DISTINGUISH_SIGMAS) -> dict[
             "undetectable": undetectable, "groups": groups, "threshold": float(threshold)}
 
 
+def pair_distinguishability(fuzzy, model, pairs: Sequence[str], *,
+                            threshold: float = DISTINGUISH_SIGMAS) -> dict[str, Any]:
+    """Which double faults the features cannot tell from a single fault, from the model
+    (see the module docstring, 4): the exact features of each pair ``a+b`` at half the
+    value of both elements, at the fitted :class:`~railrig.diagnosis.FuzzyDiagnoser`'s
+    reference condition, in units of its healthy scatter σ, against every candidate's
+    fault curve (the pattern inference's shifts at 25 to 90 % lost, each scaled by the
+    best ``α ≥ 0``; with the rule inference, its sensitivity at half its value).  The
+    curve matters: on the centre line of a symmetric vehicle two mirror dampers at half
+    their value look like one of them lost almost entirely, which a scaled half-value
+    sensitivity does not reach (the features are not linear over that range).
+
+    Parameters
+    ----------
+    fuzzy : FuzzyDiagnoser
+        Fitted (its ``rules``, ``sigma``, ``reference``, ``feature_set``).
+    model : Model
+        The nominal model.
+    pairs : sequence of str
+        Pair labels ``"a+b"`` of candidates of ``fuzzy``.
+
+    Returns
+    -------
+    dict
+        ``groups`` {pair: frozenset of single-fault labels within ``threshold``},
+        ``nearest`` {pair: (label, residual in σ)} (the closest single fault),
+        ``threshold``.
+    """
+    from .evaluation import faulty_elements as elements_of
+    from .faults import Fault, OperatingCondition, Scenario
+    from .features import FeatureSet, expected_features
+    from .fuzzy import REFERENCE_FACTOR
+
+    labels = [r["label"] for r in fuzzy.rules]
+    path = {r["label"]: r["path"] for r in fuzzy.rules}
+    smooth = np.asarray(getattr(fuzzy, "smooth", np.ones(len(fuzzy.feature_names), bool)))
+    S = np.array([np.where(smooth, r["sensitivity"], 0.0) for r in fuzzy.rules])
+    curves = getattr(fuzzy, "curves", None)
+    patterns = S[:, None, :] if curves is None else np.where(smooth, np.asarray(curves), 0.0)
+    fs = FeatureSet.from_dict(fuzzy.feature_set)
+    cond = OperatingCondition(payload_kg=float(fuzzy.reference["payload_kg"]),
+                              speed_m_s=float(fuzzy.reference["speed_m_s"]))
+    inst = fs.instrument(model)  # as the fuzzy diagnoser's sensitivities are computed
+    f0 = expected_features(inst, Scenario((), cond), fs).values
+    groups, nearest = {}, {}
+    for pair in sorted(set(pairs)):
+        members = sorted(elements_of(pair))
+        unknown = [m for m in members if m not in path]
+        if len(members) != 2 or unknown:
+            raise InputError(f"pair '{pair}': expected two candidates of the diagnoser, "
+                             f"unknown: {', '.join(unknown) or pair}")
+        scen = Scenario(tuple(Fault(path[m], REFERENCE_FACTOR) for m in members), cond)
+        s_ab = np.where(smooth, (expected_features(inst, scen, fs).values - f0)
+                        / fuzzy.sigma, 0.0)
+        res = []
+        for curve in patterns:
+            best = math.inf
+            for s_c in curve:
+                cc = float(s_c @ s_c)
+                alpha = max(float(s_ab @ s_c) / cc, 0.0) if cc > 0 else 0.0
+                best = min(best, float(np.linalg.norm(s_ab - alpha * s_c)))
+            res.append(best)
+        groups[pair] = frozenset(lb for lb, r in zip(labels, res, strict=True)
+                                 if r < threshold)
+        k = int(np.argmin(res))
+        nearest[pair] = (labels[k], res[k])
+    return {"groups": groups, "nearest": nearest, "threshold": float(threshold)}
+
+
 @dataclass(frozen=True)
 class HeldOutScore:
     """One diagnoser on one held-out set (see the module docstring, 3).
@@ -342,6 +417,8 @@ class HeldOutScore:
     ece_sd: float = float("nan")
     ece_null: float = float("nan")
     unknown_wrong: float = float("nan")
+    double_indistinguishable: int = 0
+    double_top2_distinguishable: float = float("nan")
 
     def line(self) -> str:
         dbl = (f"{self.double_top2:6.3f} ({self.n_double})" if self.n_double else
@@ -413,8 +490,11 @@ def _in_group(pred: str, truth: str, groups: Mapping[str, frozenset[str]]) -> bo
 
 def score(diagnoser, ds: xr.Dataset, name: str, set_name: str, *,
           groups: Mapping[str, frozenset[str]] | None = None,
-          unknown_below: float = 0.0) -> HeldOutScore:
-    """Score one diagnoser on one held-out set (see :class:`HeldOutScore`)."""
+          unknown_below: float = 0.0,
+          pair_groups: Mapping[str, frozenset[str]] | None = None) -> HeldOutScore:
+    """Score one diagnoser on one held-out set (see :class:`HeldOutScore`); ``groups`` and
+    ``pair_groups`` as :func:`distinguishability` and :func:`pair_distinguishability`
+    return them."""
     truth = [str(v) for v in ds["label"].values]
     diags: list[Diagnosis] = diagnoser.diagnose_dataset(ds)
     groups = groups or {}
@@ -433,13 +513,17 @@ def score(diagnoser, ds: xr.Dataset, name: str, set_name: str, *,
     wrong = conf[~hit1]
     sev = [abs(best[k].severity - float(ds["severity"].values[k])) for k in single
            if truth[k] != HEALTHY and best[k].label == truth[k]]
-    dbl = []
+    dbl, dbl_ind = [], []
     for k in double:
         want = faulty_elements(truth[k])
         named: set[str] = set()
         for s in diags[k].suspects[:2]:
             named |= faulty_elements(s.label)
         dbl.append(want <= named)
+        alike = _pair_group(truth[k], pair_groups or {})
+        dbl_ind.append(not dbl[-1] and best[k].label in alike)
+    dbl_ind_arr = np.array(dbl_ind, bool)
+    dbl_arr = np.array(dbl, bool)
     labels = sorted({truth[k] for k in single} | {best[k].label for k in single})
     idx = {lb: i for i, lb in enumerate(labels)}
     C = np.zeros((len(labels), len(labels)), int)
@@ -461,7 +545,18 @@ def score(diagnoser, ds: xr.Dataset, name: str, set_name: str, *,
                                attrs={"units": "cases"}),
         temperature=float(getattr(diagnoser, "temperature", 1.0)), ece_sd=ece_sd,
         ece_null=ece_null,
-        unknown_wrong=float(unk[~hit1].mean()) if (~hit1).any() else float("nan"))
+        unknown_wrong=float(unk[~hit1].mean()) if (~hit1).any() else float("nan"),
+        double_indistinguishable=int(dbl_ind_arr.sum()),
+        double_top2_distinguishable=float(dbl_arr[~dbl_ind_arr].mean())
+        if (~dbl_ind_arr).any() else float("nan"))
+
+
+def _pair_group(label: str, pair_groups: Mapping[str, frozenset[str]]) -> frozenset[str]:
+    want = faulty_elements(label)
+    for pair, alike in pair_groups.items():
+        if faulty_elements(pair) == want:
+            return alike
+    return frozenset()
 
 
 @dataclass(frozen=True)
@@ -478,6 +573,7 @@ class ProtocolResult:
     n_folds: int = 0
     false_alarm: float = float("nan")
     thresholds: Mapping[str, float] = field(default_factory=dict)
+    pair_nearest: Mapping[str, tuple[str, float]] = field(default_factory=dict)
 
     def table(self, confusion: bool = False) -> str:
         lines = [f"trained on {self.n_train} cases; temperature and unknown threshold fitted "
@@ -509,6 +605,21 @@ class ProtocolResult:
         else:
             lines.append("the model says every candidate is distinguishable with these features "
                          f"(pattern distances >= {DISTINGUISH_SIGMAS:g} sigma)")
+        if self.pair_nearest:
+            alike = {p: n for p, n in self.pair_nearest.items() if n[1] < DISTINGUISH_SIGMAS}
+            closest = min(self.pair_nearest.items(), key=lambda kv: kv[1][1])
+            lines.append(
+                f"double faults of the held-out sets ({len(self.pair_nearest)} pairs): "
+                + ("; ".join(f"{p} looks like {n[0]} ({n[1]:.1f} sigma)"
+                             for p, n in sorted(alike.items())) if alike else
+                   "the model says each is distinguishable from every single fault")
+                + f" (pattern distance to the nearest single fault, smallest {closest[1][1]:.1f}"
+                f" sigma: {closest[0]} from {closest[1][0]})")
+            ind = [s for s in self.scores if s.double_indistinguishable]
+            for s in ind:
+                lines.append(f"  {s.name} on {s.set_name}: {s.double_indistinguishable} double "
+                             "faults answered by a single fault the model cannot tell from "
+                             f"them; top-2 over the others {s.double_top2_distinguishable:.3f}")
         if confusion:
             for s in self.scores:
                 lines.append(f"confusion, {s.name} on {s.set_name} (rows true, columns "
@@ -526,7 +637,9 @@ class ProtocolResult:
                                             "top1_distinguishable", "indistinguishable",
                                             "n_double", "double_top2", "severity_mae", "ece",
                                             "max_wrong_confidence", "unknown", "temperature",
-                                            "ece_sd", "ece_null", "unknown_wrong")}
+                                            "ece_sd", "ece_null", "unknown_wrong",
+                                            "double_indistinguishable",
+                                            "double_top2_distinguishable")}
             d["reliability"] = {k: s.reliability[k].values.tolist()
                                 for k in s.reliability.data_vars}
             d["confusion"] = {"labels": [str(v) for v in s.confusion["true"].values],
@@ -538,6 +651,7 @@ class ProtocolResult:
                 "n_train": self.n_train, "n_calibration": self.n_calibration,
                 "n_folds": self.n_folds, "false_alarm": self.false_alarm,
                 "thresholds": {k: float(v) for k, v in self.thresholds.items()},
+                "pair_nearest": {k: [v[0], float(v[1])] for k, v in self.pair_nearest.items()},
                 "novel": [{k: getattr(s, k) for k in ("name", "set_name", "n_cases",
                                                       "unknown", "called_healthy",
                                                       "max_confidence", "median_novelty")}
@@ -586,7 +700,11 @@ class ProtocolResult:
                 "top1", "top3", "top1_distinguishable", "double_top2", "severity_mae", "ece",
                 "max_wrong_confidence", "unknown", "temperature")}
             numbers.update({key: get(s, key, w, float) for key in (
-                "ece_sd", "ece_null", "unknown_wrong") if key in s})   # optional fields
+                "ece_sd", "ece_null", "unknown_wrong", "double_top2_distinguishable")
+                if key in s})   # optional fields
+            if "double_indistinguishable" in s:
+                numbers["double_indistinguishable"] = get(s, "double_indistinguishable", w,
+                                                          int)
             scores.append(HeldOutScore(
                 name=get(s, "name", w, str), set_name=get(s, "set_name", w, str),
                 n_single=get(s, "n_single", w, int), n_double=get(s, "n_double", w, int),
@@ -609,6 +727,9 @@ class ProtocolResult:
             optional["n_folds"] = get(data, "n_folds", "", int)
         if "false_alarm" in data:
             optional["false_alarm"] = get(data, "false_alarm", "", float)
+        if "pair_nearest" in data:
+            optional["pair_nearest"] = {str(k): (str(v[0]), float(v[1])) for k, v in
+                                        get(data, "pair_nearest", "", dict).items()}
         if "thresholds" in data:
             optional["thresholds"] = {str(k): float(v) for k, v in
                                       get(data, "thresholds", "", dict).items()}
@@ -669,18 +790,26 @@ def run_protocol(train: xr.Dataset, heldout: Mapping[str, xr.Dataset], model, *,
         n_folds_used = cf.n_folds
     fz = fitted.get("fuzzy") or FuzzyDiagnoser().fit(train, model)
     dist = distinguishability(fz)
+    pairs = sorted({"+".join(sorted(faulty_elements(str(v)))) for ds in heldout.values()
+                    for v in ds["label"].values if len(faulty_elements(str(v))) == 2})
+    if pairs and getattr(fz, "curves", None) is None:  # the fault curves of every candidate
+        fz = FuzzyDiagnoser(inference="pattern").fit(train, model)
+    pair_dist = pair_distinguishability(fz, model, pairs) if pairs else {"groups": {},
+                                                                          "nearest": {}}
     scores = []
     for set_name, ds in heldout.items():
         for name, diag in fitted.items():
             scores.append(score(diag, ds, name, set_name, groups=dist["groups"],
-                                unknown_below=unknown_below))
+                                unknown_below=unknown_below,
+                                pair_groups=pair_dist["groups"]))
     novel_scores = tuple(score_novel(diag, ds, name, set_name, unknown_below=unknown_below)
                          for set_name, ds in (novel or {}).items()
                          for name, diag in fitted.items())
     return ProtocolResult(tuple(scores), dist["groups"], tuple(dist["undetectable"]),
                           int(train.sizes["case"]), int(train.sizes["case"]), fitted,
                           novel=novel_scores, n_folds=n_folds_used,
-                          false_alarm=float(false_alarm), thresholds=thresholds)
+                          false_alarm=float(false_alarm), thresholds=thresholds,
+                          pair_nearest=pair_dist["nearest"])
 
 
 def plot_reliability(scores: Sequence[HeldOutScore], path):
