@@ -14,9 +14,11 @@ vehicle/stand pair:
   test (recorded features).
 
 Then ``railrig evaluate`` of the neural ensemble (3 networks, 3 folds) on the protocol's
-held-out sets and the new doubles: the softmax over classes trained on single faults (as in
-the protocol), the softmax trained with the pair part, and the element outputs trained with
-the pair part.
+held-out sets and the new doubles: the softmax over classes trained on single faults, the
+softmax trained with the pair part, the element outputs trained with the pair part, and the
+element outputs trained with the pair part and pairs superposed from the single faults of
+each operating condition (``--superpose-pairs``; never the held-out pairs) — the protocol's
+neural diagnoser.
 
     python benchmarks/diagnosis_doubles.py [DIR]
 """
@@ -100,22 +102,25 @@ def build(model_name: str, d: Path) -> tuple[Path, Path]:
     return out_train, out_new
 
 
-def main(d: Path, families: list[int], elements_only: bool) -> None:
+def main(d: Path, families: list[str], elements_only: bool) -> None:
     for model_name in MODELS:
         pair_train, new = build(model_name, d)
-        tests = [d / f"{model_name}-random-{k}{'' if base == 101 else f'-s{base}'}.nc"
-                 for base in families for k in ("dampers", "springs", "doubles")]
+        tests = [d / f"{model_name}-random-{k}{fam}.nc" for fam in families
+                 for k in ("dampers", "springs", "doubles")]
         tests.append(new)
         runs = [("softmax over classes, single faults only",
                  d / f"{model_name}-random-train.nc", "classes"),
                 ("softmax over classes, with the pair part", pair_train, "classes"),
-                ("element outputs, with the pair part", pair_train, "elements")]
+                ("element outputs, with the pair part", pair_train, "elements"),
+                ("element outputs, with the pair part and superposed pairs", pair_train,
+                 "elements+")]
         if elements_only:
             runs = runs[-1:]
         for title, train, output in runs:
             args = [str(train), *[a for t in tests for a in ("--test", str(t))],
-                    "--diagnoser", "neural", "--neural-output", output, "--members", "3",
-                    "--folds", "3"]
+                    "--diagnoser", "neural", "--neural-output", output.rstrip("+"),
+                    *(["--superpose-pairs"] if output.endswith("+") else []), "--members",
+                    "3", "--folds", "3"]
             print(f"# {title}")
             print(f"$ railrig evaluate {train.name} " + " ".join(
                 f"--test {t.name}" for t in tests) + " " + " ".join(args[len(tests) * 2 + 1:]))
@@ -132,6 +137,12 @@ if __name__ == "__main__":
                     help="first seed of a held-out family of diagnosis_protocol.py to score "
                     "(repeatable; default 101)")
     ap.add_argument("--elements-only", action="store_true",
-                    help="only the element outputs with the pair part")
+                    help="only the element outputs with the pair part and superposed pairs")
+    ap.add_argument("--heldout-conditions", type=int, action="append", metavar="N",
+                    help="operating conditions of the held-out families to score (repeatable, "
+                    "each with every --heldout-seed; default 5)")
     ns = ap.parse_args()
-    main(Path(ns.dir), ns.heldout_seed or [101], ns.elements_only)
+    from diagnosis_protocol import family
+
+    main(Path(ns.dir), [family(b, c) for c in ns.heldout_conditions or [5]
+                        for b in ns.heldout_seed or [101]], ns.elements_only)

@@ -4,15 +4,26 @@ Builds (or reuses, in DIR) the training set and the held-out sets of two vehicle
 with `railrig dataset`, then prints `railrig evaluate` for each pair.
 
     python benchmarks/diagnosis_protocol.py [DIR] [--drive random|track]
+        [--heldout-seed SEED] [--heldout-conditions N] [--neural elements|classes]
 
 ``--drive random`` (the recommended diagnostic test, the default): every actuator driven by
 its own uncorrelated band-limited noise, FRF features.  Every set, the training sets
 included, is features of full simulated 120-s random tests (`--features recorded`, the
 processing of diagnosis time), the training sets with the same kinds and sizes of scatter as
 the held-out sets but their own seeds, so the diagnosers are scored on recordings they never
-saw.  1348 simulated tests (about 1 s of one core each), then the two evaluations.
+saw.  1348 simulated tests (about 1 s of one core each), then the evaluations.
 ``--heldout-seed 201`` builds and scores a second, differently seeded held-out family
-against the same training sets.
+against the same training sets; ``--heldout-conditions N`` gives every held-out set N
+operating conditions instead of 5 (20: 280 coach damper cases, the size on which an ECE of
+0.05 can be shown; files tagged ``-cN``).
+
+The neural diagnoser scored (``--neural elements``, the default) has element outputs and is
+trained on the training set plus the pair part of ``diagnosis_doubles.py`` (built here when
+missing) and on pairs superposed from the single faults of each operating condition
+(``--superpose-pairs``; never the held-out pairs); the fuzzy diagnoser is scored in a second
+evaluation on the training set.  ``--neural classes`` scores the softmax over classes
+trained on the single faults, with the fuzzy diagnoser in one evaluation (the former
+default).
 
 ``--drive track``: the track-replay test with band-energy features, every set from simulated
 120-s tests (about 1200 simulated tests: 30-60 minutes on one core).
@@ -110,8 +121,15 @@ def build(model: str, d: Path, drive: str, base: int = 101,
     return [out[k] for k in ("train", "dampers", "springs", "doubles")]
 
 
+def evaluate(train: Path, tests: list[Path], opts: list[str], plot: Path) -> None:
+    print(f"$ railrig evaluate {train.name} " + " ".join(f"--test {t.name}" for t in tests)
+          + "".join(f" {o}" for o in opts) + f" --plot {plot.name}")
+    print(railrig("evaluate", str(train), *[a for t in tests for a in ("--test", str(t))],
+                  *opts, "--plot", str(plot)))
+
+
 def main(d: Path, drive: str, base: int = 101, build_only: bool = False,
-         conditions: int = HELDOUT_CONDITIONS) -> None:
+         conditions: int = HELDOUT_CONDITIONS, neural: str = "elements") -> None:
     d.mkdir(parents=True, exist_ok=True)
     for model in PAIRS:
         train, *tests = build(model, d, drive, base, conditions)
@@ -119,12 +137,25 @@ def main(d: Path, drive: str, base: int = 101, build_only: bool = False,
             continue
         fam = family(base, conditions)
         plot = d / f"{model}{'' if drive == 'track' else '-random'}{fam}-reliability.png"
+        if drive == "track":
+            evaluate(train, tests, [], plot)
+            continue
         # three networks and three calibration folds keep the run within its budget
-        opts = [] if drive == "track" else ["--members", "3", "--folds", "3"]
-        print(f"$ railrig evaluate {train.name} " + " ".join(f"--test {t.name}" for t in tests)
-              + "".join(f" {o}" for o in opts) + f" --plot {plot.name}")
-        print(railrig("evaluate", str(train), *[a for t in tests for a in ("--test", str(t))],
-                      *opts, "--plot", str(plot)))
+        opts = ["--members", "3", "--folds", "3"]
+        if neural == "classes":
+            evaluate(train, tests, opts, plot)
+            continue
+        # the neural diagnoser that meets the targets: element outputs trained with the pair
+        # part of diagnosis_doubles.py and pairs superposed from the single faults (never
+        # the held-out pairs); the fuzzy diagnoser on the training set as before
+        from diagnosis_doubles import build as build_pair_part
+
+        pair_train, _ = build_pair_part(model, d)
+        evaluate(pair_train, tests, [*opts, "--diagnoser", "neural", "--neural-output",
+                                     "elements", "--superpose-pairs"],
+                 plot.with_name(plot.stem + "-neural.png"))
+        evaluate(train, tests, ["--diagnoser", "fuzzy", "--folds", "3"],
+                 plot.with_name(plot.stem + "-fuzzy.png"))
 
 
 if __name__ == "__main__":
@@ -142,8 +173,14 @@ if __name__ == "__main__":
                     help="operating conditions per held-out set (default "
                     f"{HELDOUT_CONDITIONS}: 70 coach damper cases; 20 gives 280, enough to "
                     "show an ECE of 0.05, whose sampling null is ~0.05-0.1 on 70 cases)")
+    ap.add_argument("--neural", choices=("elements", "classes"), default="elements",
+                    help="random test: the neural diagnoser scored (default 'elements': "
+                    "element outputs trained with the pair part of diagnosis_doubles.py and "
+                    "superposed pairs, which meets the targets; 'classes': the softmax over "
+                    "classes trained on single faults, with the fuzzy diagnoser in one run)")
     ap.add_argument("--build-only", action="store_true", help="build the sets, do not evaluate")
     ns = ap.parse_args()
     if ns.heldout_conditions < 1:
         ap.error(f"--heldout-conditions must be at least 1, got {ns.heldout_conditions}")
-    main(Path(ns.dir), ns.drive, ns.heldout_seed, ns.build_only, ns.heldout_conditions)
+    main(Path(ns.dir), ns.drive, ns.heldout_seed, ns.build_only, ns.heldout_conditions,
+         ns.neural)

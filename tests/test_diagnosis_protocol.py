@@ -445,3 +445,43 @@ def test_cross_fit_names_the_fold_a_trainer_fails_on(coach, family_a):
     with pytest.raises(InputError, match=r"cross-fitting, fold 1 of 3 \(trained without 1 of "
                        r"the operating conditions\): the fuzzy diagnoser needs at least 8"):
         cross_fit(lambda t: D.FuzzyDiagnoser().fit(t, coach), small, n_folds=3)
+
+
+def _protocol_script():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "diagnosis_protocol.py"
+    spec = importlib.util.spec_from_file_location("diagnosis_protocol_script", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module, path
+
+
+def test_protocol_script_builds_held_out_sets_of_n_conditions(tmp_path, monkeypatch):
+    script, _ = _protocol_script()
+    calls = []
+    monkeypatch.setattr(script, "railrig", lambda *a: calls.append(a) or "")
+    (tmp_path / "coach-on-stand-random-train.nc").write_text("")  # reused, not rebuilt
+    out = script.build("coach-on-stand", tmp_path, "random", 201, 20)
+    assert [p.name for p in out] == ["coach-on-stand-random-train.nc",
+                                     "coach-on-stand-random-dampers-s201-c20.nc",
+                                     "coach-on-stand-random-springs-s201-c20.nc",
+                                     "coach-on-stand-random-doubles-s201-c20.nc"]
+    assert len(calls) == 3      # the three held-out sets, each with 20 conditions
+    for args in calls:
+        assert args[args.index("--conditions") + 1] == "20"
+        assert args[args.index("-o") + 1].endswith("-s201-c20.nc")
+    # the default keeps the file names (and sets) of the docs' tables
+    assert script.family(101) == "" and script.family(201) == "-s201"
+    assert script.family(101, 5) == "" and script.family(101, 20) == "-c20"
+
+
+def test_protocol_script_refuses_no_conditions(tmp_path):
+    import subprocess
+    import sys
+
+    _, path = _protocol_script()
+    run = subprocess.run([sys.executable, str(path), str(tmp_path), "--heldout-conditions",
+                          "0"], capture_output=True, text=True)
+    assert run.returncode == 2 and "--heldout-conditions must be at least 1" in run.stderr
