@@ -30,7 +30,11 @@ Element outputs (``output="elements"``)
     prediction of binary relevance); these are the confidences, tempered like the classes'
     ones.  A single-fault answer names one element, a double-fault answer ``a+b`` names
     both.  To learn pairs, the training set holds double faults (``--pair``; a seeded random
-    subset of all pairs is enough, see docs/diagnosis-and-sweeps.md §6).
+    subset of all pairs), and ``superpose=True`` adds pairs made from the single faults of
+    each operating condition (:func:`superposed_pairs`): with them the outputs of weak
+    elements (the coach's primary dampers, 8–9 σ) stay alive beside a strong fault
+    (35–70 σ), which the exact pair part alone did not teach (docs/diagnosis-and-sweeps.md
+    §6: the coach's held-out pairs 0.55 / 0.45 → 0.90 / 0.90 top-2).
 
 Severity regressors
     One small MLP per fault label (not one for all labels): the same features move in a
