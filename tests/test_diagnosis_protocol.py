@@ -91,6 +91,55 @@ def test_mirror_faults_are_indistinguishable_with_centre_line_sensors(coach, cor
     assert all(groups[p.split(".", 1)[1]] == {p.split(".", 1)[1]} for p in DAMPERS)
 
 
+def test_pair_of_mirror_dampers_looks_like_one_of_them_with_centre_line_sensors(coach,
+                                                                               corner_set):
+    from railrig.diagnosis.evaluation import Diagnosis, Suspect
+    from railrig.diagnosis.protocol import pair_distinguishability, score
+
+    centre = F.FeatureSet(channels=("a_floor_front_z", "a_floor_rear_z", "a_bogie_1_z",
+                                    "a_bogie_2_z"), bands=corner_set.bands,
+                          pairs=(("a_bogie_1_z", "a_floor_front_z"),
+                                 ("a_bogie_2_z", "a_floor_rear_z")), frequency_step_hz=0.05)
+    kw = dict(candidates=DAMPERS, n_conditions=4, severities=(0.5,), per_severity=False,
+              healthy=3, seed=5, tolerance=0.03, noise=(0.01, 0.05), payload_kg=(3000, 3000),
+              speed_m_s=(30.0, 32.0))  # the scatter of a training set: 3 % tolerances
+    mirror, cross = "secondary_1L.c[2]+secondary_1R.c[2]", "secondary_1L.c[2]+secondary_2R.c[2]"
+    fz = D.FuzzyDiagnoser(inference="pattern").fit(
+        D.build_dataset(coach, feature_set=centre, **kw), coach)
+    out = pair_distinguishability(fz, coach, [mirror, cross])
+    # the coach is symmetric: on the centre line both mirror dampers act alike, so losing
+    # half of both looks like losing most of one of them (either one: measured 2.3 sigma
+    # from 1L's curve); dampers of different bogies match no single damper (10.4 sigma)
+    assert out["groups"][mirror] == {"secondary_1L.c[2]", "secondary_1R.c[2]"}
+    assert out["groups"][cross] == set() and out["nearest"][cross][1] >= 3
+    fk = D.FuzzyDiagnoser(inference="pattern").fit(
+        D.build_dataset(coach, feature_set=corner_set, **kw), coach)
+    assert pair_distinguishability(fk, coach, [mirror])["groups"][mirror] == set()
+    with pytest.raises(InputError, match="expected two candidates"):
+        pair_distinguishability(fz, coach, ["secondary_1L.c[2]+primary_1L.c[2]"])
+
+    # scoring: a missed mirror pair answered by one of its dampers is counted apart
+    class Answers:
+        temperature = 1.0
+
+        def __init__(self, firsts):
+            self.firsts = firsts
+
+        def diagnose_dataset(self, ds):
+            return [Diagnosis((Suspect(f, 0.9, 0.5), Suspect("healthy", 0.1, 0.0)), "test")
+                    for f in self.firsts]
+
+    import xarray as xr
+
+    ds = xr.Dataset(coords={"label": ("case", [mirror, mirror, cross]),
+                            "severity": ("case", [0.5, 0.5, 0.5])})
+    sc = score(Answers(["secondary_1R.c[2]", mirror, "secondary_2R.c[2]"]), ds, "t", "s",
+               pair_groups=out["groups"])
+    assert sc.n_double == 3 and sc.double_top2 == pytest.approx(1 / 3)
+    assert sc.double_indistinguishable == 1
+    assert sc.double_top2_distinguishable == pytest.approx(1 / 2)
+
+
 def test_calibration_fits_the_temperature_on_held_back_conditions(family_a):
     parts = D.split_by_condition(family_a, (0.7, 0.0, 0.3), seed=0)
     nn = D.NeuralDiagnoser(seed=0).fit(parts["train"])
@@ -204,6 +253,29 @@ def test_ece_sampling_against_monte_carlo():
         est.append(ece_sampling(t)[0])
     assert np.mean(est) == pytest.approx(np.std(ece), rel=0.05)
     assert np.mean(est) == pytest.approx(np.sqrt(0.25 / 400), rel=0.05)
+
+
+def test_temperature_is_bounded_by_the_data_when_every_answer_is_right():
+    from railrig.diagnosis.protocol import fit_temperature
+
+    rng = np.random.default_rng(5)
+    n = 200
+    L = np.log(rng.dirichlet(np.ones(4), n))
+    truth = np.argmax(L, axis=1)           # every best answer right: NLL falls as T -> 0
+    T = fit_temperature(L, truth)
+    Q = temper(np.exp(L), T)
+    # not the search's lower end (0.05) but where the mean best confidence is Laplace's
+    # (n + 1)/(n + 2); brentq to 1e-10 in ln T: the mean is met to ~1e-10, 1e-8 leaves margin
+    assert abs(np.log(T) - np.log(0.05)) > 0.01
+    assert Q.max(axis=1).mean() == pytest.approx((n + 1) / (n + 2), abs=1e-8)
+    # with wrong answers the likelihood has its minimum inside: T is that minimum (a grid
+    # over ln T at 1e-3 spacing agrees to its spacing; the cap does not bind)
+    wrong = truth.copy()
+    wrong[:60] = (wrong[:60] + 1) % 4
+    T2 = fit_temperature(L, wrong)
+    grid = np.exp(np.arange(np.log(0.05), np.log(50.0), 1e-3))
+    nll = [-np.mean(np.log(temper(np.exp(L), t)[np.arange(n), wrong])) for t in grid]
+    assert abs(np.log(T2) - np.log(grid[int(np.argmin(nll))])) < 2e-3
 
 
 def test_condition_folds_cover_each_condition_once(family_a):
@@ -373,3 +445,43 @@ def test_cross_fit_names_the_fold_a_trainer_fails_on(coach, family_a):
     with pytest.raises(InputError, match=r"cross-fitting, fold 1 of 3 \(trained without 1 of "
                        r"the operating conditions\): the fuzzy diagnoser needs at least 8"):
         cross_fit(lambda t: D.FuzzyDiagnoser().fit(t, coach), small, n_folds=3)
+
+
+def _protocol_script():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "diagnosis_protocol.py"
+    spec = importlib.util.spec_from_file_location("diagnosis_protocol_script", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module, path
+
+
+def test_protocol_script_builds_held_out_sets_of_n_conditions(tmp_path, monkeypatch):
+    script, _ = _protocol_script()
+    calls = []
+    monkeypatch.setattr(script, "railrig", lambda *a: calls.append(a) or "")
+    (tmp_path / "coach-on-stand-random-train.nc").write_text("")  # reused, not rebuilt
+    out = script.build("coach-on-stand", tmp_path, "random", 201, 20)
+    assert [p.name for p in out] == ["coach-on-stand-random-train.nc",
+                                     "coach-on-stand-random-dampers-s201-c20.nc",
+                                     "coach-on-stand-random-springs-s201-c20.nc",
+                                     "coach-on-stand-random-doubles-s201-c20.nc"]
+    assert len(calls) == 3      # the three held-out sets, each with 20 conditions
+    for args in calls:
+        assert args[args.index("--conditions") + 1] == "20"
+        assert args[args.index("-o") + 1].endswith("-s201-c20.nc")
+    # the default keeps the file names (and sets) of the docs' tables
+    assert script.family(101) == "" and script.family(201) == "-s201"
+    assert script.family(101, 5) == "" and script.family(101, 20) == "-c20"
+
+
+def test_protocol_script_refuses_no_conditions(tmp_path):
+    import subprocess
+    import sys
+
+    _, path = _protocol_script()
+    run = subprocess.run([sys.executable, str(path), str(tmp_path), "--heldout-conditions",
+                          "0"], capture_output=True, text=True)
+    assert run.returncode == 2 and "--heldout-conditions must be at least 1" in run.stderr
