@@ -64,10 +64,12 @@ import pandas as pd
 import scipy.linalg as sla
 import xarray as xr
 
+from ..equations.companion import CompanionForm, companion_form, eig_left_right
 from ..equations.statespace import StateSpace, as_system
 from ..errors import AnalysisError, InputError, check_labels
 from ..model import Model
 from .numerics import balanced as _balanced
+from .numerics import balancing_scale as _balancing_scale
 from .numerics import schur_eigenvalues as _schur_eigenvalues
 
 __all__ = [
@@ -85,6 +87,7 @@ __all__ = [
     "route_costs",
     "structure",
     "eig_left_right",
+    "modal_form",
     "gemm_rate",
     "time_per_frequency",
 ]
@@ -302,33 +305,6 @@ def _cr(Z: np.ndarray, R: np.ndarray) -> np.ndarray:
     return out
 
 
-def eig_left_right(A: np.ndarray):
-    """Eigenvalues with unit-norm left and right eigenvectors of a real matrix, ``(lam, U,
-    V)`` with ``A V = V diag(lam)`` and ``Uᴴ A = diag(lam) Uᴴ`` (LAPACK geev called directly;
-    the real-packed vectors of a conjugate pair are expanded to complex columns), or
-    ``(None, None, None)`` when LAPACK fails or returns non-finite values."""
-    A = np.asarray(A, dtype=float)
-    geev, geev_lwork = sla.get_lapack_funcs(("geev", "geev_lwork"), (A,))
-    # the optimal workspace (blocked Hessenberg reduction): the wrapper's default of 4n runs
-    # the unblocked code, measured 1.5–2× slower at 1 080 states
-    work, info = geev_lwork(A.shape[0], compute_vl=1, compute_vr=1)
-    if info != 0:
-        return None, None, None
-    wr, wi, vl, vr, info = geev(A, compute_vl=1, compute_vr=1, lwork=int(work))
-    if info != 0 or not (np.all(np.isfinite(vr)) and np.all(np.isfinite(vl))):
-        return None, None, None
-    lam = wr + 1j * wi
-    pairs = np.flatnonzero(wi > 0)       # first column of each pair: v = re + i·im, then v̄
-    out = []
-    for packed in (vl, vr):
-        full = packed.astype(complex)
-        if len(pairs):
-            full[:, pairs] = packed[:, pairs] + 1j * packed[:, pairs + 1]
-            full[:, pairs + 1] = full[:, pairs].conj()
-        out.append(full)
-    return lam, out[0], out[1]
-
-
 #: Probe vectors of the biorthogonality check of the left and right eigenvectors
 _BIORTH_PROBES = 4
 #: Off-diagonal size of ``Uᴴ V`` relative to the diagonal entry of its row, above which (and
@@ -421,10 +397,14 @@ class ModalForm:
     ``limit`` is the condition number above which an eigenvalue goes to the block and
     ``max_block`` the largest block accepted.  The time-response recursion
     (:mod:`railrig.analysis.timeresp`) uses the same split through ``lam``, ``Vx``, ``Wx`` (the
-    diagonal part in the coordinates of ``sys_``), ``T11``, ``Sr`` and ``Sinv_r``."""
+    diagonal part in the coordinates of ``sys_``), ``T11``, ``Sr`` and ``Sinv_r``.
+
+    ``companion`` (:func:`railrig.equations.companion.companion_form` of the model's state
+    matrix, with the balancing that made ``sys_`` from it) lets geev compute the right
+    eigenvectors only; the left ones follow from them (see :func:`modal_form`)."""
 
     def __init__(self, sys_: StateSpace, limit: float = EIGEN_CONDITION_LIMIT,
-                 max_block: int = 12):
+                 max_block: int = 12, companion: CompanionForm | None = None):
         self.ok = False
         A = sys_.A
         self.A, self.B, self.C = A, sys_.B, sys_.C
@@ -435,7 +415,10 @@ class ModalForm:
         # §7.2), so no inverse of V and no Schur form is needed unless some κₖ exceeds the
         # limit (measured on the 1 080-state random model: 1.3 eig against 2.7 eig for the
         # Schur form + eig(T) + inv(V) of before).
-        lam, VL, VR = eig_left_right(A)
+        # With ``companion`` (the state matrix is the companion form of symmetric M, C, K;
+        # railrig.equations.companion) geev computes the right vectors only and the left ones
+        # are derived from them.
+        lam, VL, VR = eig_left_right(A, companion)
         if lam is None:
             return
         self._VL, self._VR = VL, VR
@@ -1254,9 +1237,24 @@ def _h_direct(sys_: StateSpace, s: np.ndarray) -> np.ndarray:
     return out
 
 
+def modal_form(sys_: StateSpace) -> tuple[ModalForm, StateSpace]:
+    """The :class:`ModalForm` of the balanced ``sys_`` (LAPACK gebal, see
+    :mod:`railrig.analysis.numerics`), and that balanced system.  When ``sys_.A`` is the plain
+    companion form of the model's symmetric M, C, K (:func:`railrig.equations.companion.
+    companion_form`), geev computes the right eigenvectors only and the left ones are
+    derived from them; otherwise geev computes both sets."""
+    if not np.all(np.isfinite(sys_.A)):
+        raise AnalysisError(f"system '{sys_.name}': A has non-finite entries")
+    scale = _balancing_scale(sys_.A)
+    bal = _balanced(sys_, scale)
+    companion = companion_form(sys_)
+    if companion is not None:
+        companion = companion.with_scale(scale)
+    return ModalForm(bal, companion=companion), bal
+
+
 def _modal_or_schur(sys_: StateSpace, s: np.ndarray, info: dict) -> tuple[np.ndarray, str]:
-    bal = _balanced(sys_)
-    form = ModalForm(bal)
+    form, bal = modal_form(sys_)
     if form.ok:
         h, refined = form.evaluate_auto(s)
         if refined:
@@ -1294,7 +1292,8 @@ def _evaluate(sys_: StateSpace, s: np.ndarray, method: str) -> tuple[np.ndarray,
         else:
             h, used = _h_superlu(sys_, s), "sparse"
     elif method == "modal":
-        h, used = _h_modal(_balanced(sys_), s), "modal"
+        form, bal = modal_form(sys_)
+        h, used = _h_modal(bal, s, form), "modal"
     elif method == "schur":
         h, used = _h_schur(_balanced(sys_), s), "schur"
     elif method in ("sparse", "banded"):

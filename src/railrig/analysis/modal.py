@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
+from ..equations.companion import companion_form, eig_left_right
 from ..equations.spectrum import Spectrum, spectrum
 from ..equations.statespace import StateSpace, as_system
 from ..errors import LabelError
@@ -318,9 +319,8 @@ def modal_analysis(source: Model | StateSpace, *,
     0
     """
     system = as_system(source)
-    A = system.A
     if eigen is None:
-        lam, vl, vr = sla.eig(A, left=True, right=True)
+        lam, vl, vr = _eigen(system)
     else:
         lam, vl, vr = eigen
     spec = spectrum(system, (lam, vl, vr))
@@ -383,6 +383,18 @@ def modal_analysis(source: Model | StateSpace, *,
         reals.append(RealMode(lr, -1.0 / lr if lr != 0 else np.inf, label, int(k)))
     return ModalResult(lam, vr, vl, tuple(modes), tuple(reals), int(zero.sum()), rigid,
                        tuple(dofs), undamped, system, spec)
+
+
+def _eigen(system: StateSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eigenvalues, unit left and right eigenvectors of ``system.A`` (one LAPACK geev with
+    its optimal workspace): when ``A`` is the plain companion form of the model's symmetric
+    M, C, K, geev computes the right vectors only and the left ones are derived from them
+    (:mod:`railrig.equations.companion`); else geev computes both sets.  ``scipy.linalg.eig``
+    when the direct call fails."""
+    lam, vl, vr = eig_left_right(system.A, companion_form(system))
+    if lam is None:
+        lam, vl, vr = sla.eig(system.A, left=True, right=True)
+    return lam, vl, vr
 
 
 def _undamped_frequencies(system: StateSpace) -> np.ndarray:

@@ -70,8 +70,11 @@ def balancing_scale(A: np.ndarray) -> np.ndarray:
     return np.asarray(scale, dtype=float)
 
 
-def balanced(system: StateSpace) -> StateSpace:
+def balanced(system: StateSpace, scale: np.ndarray | None = None) -> StateSpace:
     """The same system after the balancing similarity ``A_b = S⁻¹ A S`` (see the module).
+
+    ``scale`` is the diagonal of S when already computed (:func:`balancing_scale` of
+    ``system.A``).
 
     ``B_b = S⁻¹ B`` and ``C_b = C S``; ``D``, ``D1``, labels, units, name and metadata are
     unchanged, ``mechanics`` is dropped (the states are scaled).  Transfer functions and
@@ -84,7 +87,7 @@ def balanced(system: StateSpace) -> StateSpace:
     """
     if not np.all(np.isfinite(system.A)):
         raise AnalysisError(f"system '{system.name}': A has non-finite entries")
-    scale = balancing_scale(system.A)
+    scale = balancing_scale(system.A) if scale is None else np.asarray(scale, dtype=float)
     A = system.A * (1.0 / scale)[:, None] * scale[None, :]
     return StateSpace(A, system.B / scale[:, None], system.C * scale[None, :], system.D,
                       system.states, system.inputs, system.outputs, system.D1,

@@ -1,0 +1,218 @@
+"""Eigenvalues with left and right eigenvectors of a state matrix; for the plain second-order
+companion form the left vectors follow from the right ones.
+
+The state matrix of :func:`railrig.equations.statespace.state_space` (no sections that add
+states) is the companion form of the second-order equations ``M q'' + C q' + K q = …`` in the
+state ``x = [q; q']``::
+
+    A = [[0, I], [−M⁻¹K, −M⁻¹C]]
+
+(M mass, C damping, K stiffness, in independent coordinates).  A right eigenvector is
+``x = [φ; λφ]`` with ``(λ²M + λC + K) φ = 0``.  A row vector ``yᵀ = [y₁ᵀ, y₂ᵀ]`` with
+``yᵀ A = λ yᵀ`` satisfies ``−y₂ᵀ M⁻¹K = λ y₁ᵀ`` and ``y₁ᵀ − y₂ᵀ M⁻¹C = λ y₂ᵀ``; with
+``y₂ = Mᵀψ`` the second gives ``y₁ = (λM + C)ᵀ ψ`` and the first ``ψᵀ (λ²M + λC + K) = 0``:
+ψ is a left eigenvector of the quadratic problem.  When M, C and K are symmetric the quadratic
+problem is its own transpose and ψ = φ, so::
+
+    y = [(λM + C) φ ; M φ],     yᵀ A = λ yᵀ
+
+(Tisseur & Meerbergen, The quadratic eigenvalue problem, SIAM Review 43 (2001) 235–286, §3: for
+a symmetric quadratic problem the left and right eigenvectors coincide, and the left
+eigenvectors of a linearisation are built from those of the quadratic problem).  The
+biorthogonality ``yᵀ x = φᵀ (2λM + C) φ`` is the derivative of ``φᵀ (λ²M + λC + K) φ`` with
+respect to λ, which vanishes only at a defective eigenvalue.  In matrix form ``y = G x`` with
+the symmetriser ``G = [[C, M], [M, 0]]`` of the companion form (``G A`` is symmetric).
+LAPACK's left vectors ``u`` (``uᴴ A = λ uᴴ``) are ``u = ȳ``, and for the balanced matrix
+``A_b = S⁻¹ A S`` (S diagonal) the vectors are ``x_b = S⁻¹ x`` and ``u_b = S u``.
+
+Computing the left vectors so, instead of by LAPACK geev, leaves geev the right vectors only
+(measured 0.70 s against 0.92 s with both sets at 1 080 states); the derivation is two sparse
+products with M and C and O(n²) scalings.  It is taken only when the state matrix is, to
+rounding, the companion form of symmetric M, C, K (:func:`companion_form`): otherwise —
+actuator or other first-order states, speed-dependent creep forces or gyroscopic terms
+(non-symmetric C, K), a matrix not built from the model's mechanics — geev computes both sets.
+
+Accuracy: the derived vectors are exact left vectors of the companion matrix of the model's
+(symmetrised) M, C, K, which differs from the computed ``A`` only by the rounding of the
+Cholesky solves ``M⁻¹K``, ``M⁻¹C`` (a perturbation of the order of geev's own backward error),
+and they inherit the errors of the computed right vectors: with the products taken as in
+:meth:`CompanionForm.left_vectors` their residual ``yᵀA − λyᵀ`` is ``[(C r₁ − M r₂)ᵀ, (M
+r₁)ᵀ]`` for the right residual ``[r₁; r₂]``, i.e. the right residual times the symmetriser.  In
+the balanced coordinates that can be larger than geev's left residual by the spread of ``S G
+S`` (measured up to ~300× on the coach, whose mass matrix mixes tonnes and kg m²; the same
+size as geev's on the random-coupled bodies).  Where this matters — the biorthogonality of
+left and right vectors of nearly repeated eigenvalues — the modal route checks ``Uᴴ V`` and
+inverts the coupled clusters (:mod:`railrig.analysis.frequency`), so ``V⁻¹ V = I`` holds to
+rounding whichever left vectors it is given.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from .statespace import StateSpace
+
+__all__ = ["CompanionForm", "companion_form", "eig_left_right"]
+
+_EPS = np.finfo(float).eps
+
+
+@dataclass(frozen=True, eq=False)
+class CompanionForm:
+    """The symmetric mass and damping matrices (scipy.sparse CSR, n × n over the independent
+    coordinates) of a state matrix that is their companion form (see the module), and the
+    balancing ``scale`` (the diagonal of S, length 2n) of the matrix whose vectors are given
+    to :meth:`left_vectors` (``S⁻¹ A S``; ones for ``A`` itself)."""
+
+    mass: sp.csr_matrix
+    damping: sp.csr_matrix
+    scale: np.ndarray
+
+    @property
+    def n(self) -> int:
+        """Number of independent coordinates (half the states)."""
+        return self.mass.shape[0]
+
+    def with_scale(self, scale: np.ndarray) -> CompanionForm:
+        """The same form for the vectors of ``S⁻¹ A S`` with ``S = diag(scale)``."""
+        return CompanionForm(self.mass, self.damping, np.asarray(scale, dtype=float))
+
+    def left_vectors(self, lam: np.ndarray, V: np.ndarray) -> np.ndarray:
+        """Unit-norm left eigenvectors ``u_k`` (``u_kᴴ A_b = λ_k u_kᴴ``) of the eigenvalues
+        ``lam`` (k,) with right eigenvectors ``V`` (2n, k) of ``A_b = S⁻¹ A S``.
+
+        With ``S V = [V₁; V₂]`` (``V₂ = V₁ diag(λ)`` for exact eigenvectors) the left vectors
+        are ``u = S conj([M V₂ + C V₁ ; M V₁])``, i.e. ``y = [(λM + C) φ ; M φ]`` with each
+        product taken from the half of the computed vector it multiplies: then the left
+        residual is ``yᵀA − λyᵀ = [(C r₁ − M r₂)ᵀ, (M r₁)ᵀ]`` for the right residual ``A v −
+        λ v = [r₁; r₂]`` (up to the rounding of ``M⁻¹K``, ``M⁻¹C`` in A) — no factor λ or K
+        (reading φ from one half alone and multiplying by λ made residuals up to 10⁴ times
+        geev's own on the coach).  Normalised to unit 2-norm."""
+        lam = np.asarray(lam, dtype=complex)
+        V = np.asarray(V)
+        n, s = self.n, self.scale
+        V1 = V[:n] * s[:n, None]
+        V2 = V[n:] * s[n:, None]
+        U = np.empty((2 * n, len(lam)), dtype=complex)
+        U[n:] = _real_times(self.mass, V1)
+        U[:n] = _real_times(self.mass, V2)
+        U[:n] += _real_times(self.damping, V1)
+        U *= s[:, None]
+        np.conjugate(U, out=U)
+        norm = np.sqrt(_column_norms2(U))
+        norm[~(norm > 0)] = 1.0
+        U /= norm[None, :]
+        return U
+
+
+def _column_norms2(X: np.ndarray) -> np.ndarray:
+    """``Σ_i |X_ik|²`` for every column k (real arithmetic on a complex X)."""
+    if np.iscomplexobj(X):
+        return (np.einsum("ik,ik->k", X.real, X.real)
+                + np.einsum("ik,ik->k", X.imag, X.imag))
+    return np.einsum("ik,ik->k", X, X)
+
+
+def _real_times(S: sp.csr_matrix, Z: np.ndarray) -> np.ndarray:
+    """``S @ Z`` for a real sparse S and a complex dense Z as two real products."""
+    out = np.empty(Z.shape, dtype=complex)
+    out.real = S @ np.ascontiguousarray(Z.real)
+    out.imag = S @ np.ascontiguousarray(Z.imag)
+    return out
+
+
+def _symmetric(X: np.ndarray) -> np.ndarray | None:
+    """The symmetric part of X when X is symmetric to rounding (``‖X − Xᵀ‖_F ≤ (3n + 1) eps
+    ‖X‖_F``, the size of the rounding of the products that assemble it in independent
+    coordinates), else ``None``."""
+    X = np.asarray(X, dtype=float)
+    n = X.shape[0]
+    if np.linalg.norm(X - X.T) > (3 * n + 1) * _EPS * np.linalg.norm(X):
+        return None
+    return 0.5 * (X + X.T)
+
+
+def companion_form(system: StateSpace) -> CompanionForm | None:
+    """The :class:`CompanionForm` of ``system.A`` when it is the plain companion form of the
+    model's symmetric mass, damping and stiffness matrices, else ``None``.
+
+    Checked: the system carries its mechanics (a state space from a model), its states are the
+    n positions then the n velocities (no added first-order states), ``A[:n, :n] = 0`` and
+    ``A[:n, n:] = I`` exactly, M, C, K symmetric to rounding, and the lower blocks are
+    ``−M⁻¹K`` and ``−M⁻¹C`` to the backward error of the Cholesky solves that formed them:
+    ``‖M A₂₁ + K‖_F ≤ (3n + 1) eps ‖M‖_F ‖A₂₁‖_F`` (and the same for C; Higham, Accuracy and
+    Stability of Numerical Algorithms, 2nd ed., SIAM 2002, Thm. 10.4, normwise).  Any other
+    matrix — the state space of a stand with hydraulic actuators, a vehicle at speed with its
+    creep forces, a matrix edited after assembly — fails one of these.
+    """
+    mech = system.mechanics
+    if mech is None:
+        return None
+    A = np.asarray(system.A)
+    n = len(mech.position_states)
+    if (A.shape != (2 * n, 2 * n) or n == 0
+            or not np.array_equal(mech.position_states, np.arange(n))
+            or not np.array_equal(mech.velocity_states, np.arange(n, 2 * n))):
+        return None
+    if np.any(A[:n, :n]) or not np.array_equal(A[:n, n:], np.eye(n)):
+        return None
+    red = mech.matrices.reduced
+    if red.mass.shape != (n, n):
+        return None
+    mats = [_symmetric(X) for X in (red.mass, red.damping, red.stiffness)]
+    if any(X is None for X in mats):
+        return None
+    M, C, K = mats
+    Ms = sp.csr_matrix(M)
+    bound = (3 * n + 1) * _EPS * np.linalg.norm(M)
+    for block, X in ((A[n:, :n], K), (A[n:, n:], C)):
+        if np.linalg.norm(Ms @ block + X) > bound * np.linalg.norm(block):
+            return None
+    return CompanionForm(Ms, sp.csr_matrix(C), np.ones(2 * n))
+
+
+def eig_left_right(A: np.ndarray, companion: CompanionForm | None = None):
+    """Eigenvalues with unit-norm left and right eigenvectors of a real matrix, ``(lam, U,
+    V)`` with ``A V = V diag(lam)`` and ``Uᴴ A = diag(lam) Uᴴ`` (LAPACK geev called directly,
+    with its optimal workspace; the real-packed vectors of a conjugate pair are expanded to
+    complex columns), or ``(None, None, None)`` when LAPACK fails or returns non-finite values.
+
+    With ``companion`` (the :class:`CompanionForm` of ``A``, its ``scale`` the balancing that
+    made ``A`` from the model's state matrix) geev computes the right vectors only, and the
+    left ones are derived from them (see the module) for one member of every conjugate pair,
+    the other being its conjugate."""
+    A = np.asarray(A, dtype=float)
+    geev, geev_lwork = sla.get_lapack_funcs(("geev", "geev_lwork"), (A,))
+    want_left = companion is None
+    # the optimal workspace (blocked Hessenberg reduction): the wrapper's default of 4n runs
+    # the unblocked code, measured 1.5–2× slower at 1 080 states
+    work, info = geev_lwork(A.shape[0], compute_vl=int(want_left), compute_vr=1)
+    if info != 0:
+        return None, None, None
+    wr, wi, vl, vr, info = geev(A, compute_vl=int(want_left), compute_vr=1, lwork=int(work))
+    if info != 0 or not np.all(np.isfinite(vr)) or (want_left and not np.all(np.isfinite(vl))):
+        return None, None, None
+    lam = wr + 1j * wi
+    pairs = np.flatnonzero(wi > 0)       # first column of each pair: v = re + i·im, then v̄
+    out = []
+    for packed in ((vl, vr) if want_left else (vr,)):
+        full = packed.astype(complex)    # Fortran order, as LAPACK returned it
+        if len(pairs):
+            full[:, pairs] = packed[:, pairs] + 1j * packed[:, pairs + 1]
+            full[:, pairs + 1] = full[:, pairs].conj()
+        out.append(full)
+    if want_left:
+        return lam, out[0], out[1]
+    V = out[0]
+    keep = np.flatnonzero(wi >= 0)       # real eigenvalues and the first of every pair
+    U = np.empty_like(V)                 # Fortran order: whole columns are written
+    U[:, keep] = companion.left_vectors(lam[keep], V[:, keep])
+    if len(pairs):
+        U[:, pairs + 1] = U[:, pairs].conj()
+    if not np.all(np.isfinite(U)):
+        return None, None, None
+    return lam, U, V
