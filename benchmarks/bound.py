@@ -3,8 +3,11 @@ elements, 4 force inputs, 6 acceleration outputs, 2 000 frequencies 0.1–60 Hz)
 automatic frequency response and modal_analysis against the bound they cannot beat, one
 ``numpy.linalg.eig`` (eigenvalues and right vectors) plus the GEMM of the modal sum
 ``(C V) diag(1/(s − λ)) (V⁻¹ B)`` over all frequencies, and against python-control + slycot.
-The geev call with left and right vectors that both railrig routes make is timed as well (the
-part of their cost that is the eigendecomposition itself).
+The geev call with left and right vectors is timed as well, and geev with right vectors only
+plus the left vectors derived from them for the companion form of symmetric M, C, K
+(railrig.equations.companion), which is what both railrig routes make on this model; and the
+same frequency_response with the derivation switched off (geev computing both sets, the code
+before it), interleaved with the rest.
 
 Medians of ``--repeat`` runs (default 3), every measurement interleaved with the others so
 that a change of the machine's load affects all alike; the load average is printed.
@@ -20,14 +23,18 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from unittest import mock
 
 import control
 import numpy as np
 from models import random_bodies
 
 import railrig
+from railrig.analysis import frequency as fr
 from railrig.analysis.frequency import eig_left_right, frequency_response
 from railrig.analysis.modal import modal_analysis
+from railrig.analysis.numerics import balanced, balancing_scale
+from railrig.equations.companion import companion_form
 
 
 def main() -> None:
@@ -52,10 +59,22 @@ def main() -> None:
         return G @ K
 
     ct = control.ss(A, B, C, sys_.D)
+    scale = balancing_scale(A)
+    Ab = balanced(sys_, scale).A
+    companion = companion_form(sys_)
+    print(f"  state matrix in plain companion form of symmetric M, C, K: {companion is not None}")
+    derived = companion.with_scale(scale) if companion is not None else None
+
+    def frf_both_sets():
+        with mock.patch.object(fr, "companion_form", lambda system: None):
+            return frequency_response(sys_, f)
+
     runs = {"eig": lambda: np.linalg.eig(A),
-            "geev with left and right vectors": lambda: eig_left_right(A),
+            "geev with left and right vectors": lambda: eig_left_right(Ab),
+            "geev right vectors + derived left": lambda: eig_left_right(Ab, derived),
             "eig + solve + GEMM (bound)": bound,
             "railrig frequency_response (auto)": lambda: frequency_response(sys_, f),
+            "the same, geev left vectors": frf_both_sets,
             "railrig modal_analysis": lambda: modal_analysis(sys_),
             "python-control frequency_response": lambda: ct.frequency_response(2 * np.pi * f)}
     times = {k: [] for k in runs}
@@ -92,9 +111,17 @@ def main() -> None:
     # difference of two medians taken under load can come out negative
     best = {k: float(np.min(v)) for k, v in times.items()}
     geev = best["geev with left and right vectors"]
-    print(f"  besides geev (left and right vectors; shortest runs): frequency_response "
-          f"{best['railrig frequency_response (auto)'] - geev:.3f} s, modal_analysis "
-          f"{best['railrig modal_analysis'] - geev:.3f} s")
+    geev_r = best["geev right vectors + derived left"]
+    print(f"  shortest runs: frequency_response {best['railrig frequency_response (auto)']:.3f} s"
+          f" ({best['railrig frequency_response (auto)'] - geev_r:.3f} s besides geev right + "
+          f"derived left), with geev's left vectors {best['the same, geev left vectors']:.3f} s "
+          f"({best['the same, geev left vectors'] - geev:.3f} s besides geev both); "
+          f"modal_analysis {best['railrig modal_analysis'] - geev_r:.3f} s besides geev right"
+          f" + derived left")
+    r_derive = med["geev right vectors + derived left"] / med["geev with left and right vectors"]
+    print(f"  ratios (medians): FRF / eig {t_frf / med['eig']:.2f}, FRF with geev left / eig "
+          f"{med['the same, geev left vectors'] / med['eig']:.2f}, geev right + derived / geev"
+          f" both {r_derive:.2f}")
     print(f"  load average {os.getloadavg()[0]:.1f} at the end; BLAS threads "
           f"{os.environ.get('OPENBLAS_NUM_THREADS', os.environ.get('OMP_NUM_THREADS', 'unset'))}")
 

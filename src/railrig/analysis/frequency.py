@@ -312,8 +312,19 @@ _BIORTH_PROBES = 4
 #: as coupled: the rows of ``V⁻¹`` then satisfy ``W V = I`` to this size off the diagonal
 _BIORTH_TOL = 1e-12
 #: Largest share of the states in clusters of coupled left/right vectors handled block by
-#: block; above it ``V⁻¹`` is one inverse
-_CLUSTER_SHARE = 0.25
+#: block; above it ``V⁻¹`` is one inverse.  Forming f exact rows of ``Uᴴ V`` costs 8 f n²
+#: real operations against ~11 n³ for the complex inverse, so half the states is still well
+#: below the inverse (a quarter made the 5-coach train with derived left vectors, 245 of
+#: 1 020 rows in clusters of ≤ 10, flag 280 rows and invert V: 0.34 s against 0.02 s)
+_CLUSTER_SHARE = 0.5
+#: Couplings of ``Uᴴ V`` (relative to the row's diagonal entry) up to which they are removed by
+#: one step of iterative refinement of ``V⁻¹ B`` instead of a block inverse: with ``W V = I +
+#: E`` the step leaves ``‖E‖²``, and ``‖E‖ ≤ ‖E‖_F ≤ √n · 10 · 1e-9`` (the probes under-
+#: estimate a row by 10× with probability below 1e-8) is 3e-7 at 1 000 states, so ``‖E‖²``
+#: stays below ``_BIORTH_TOL``.  Left vectors derived from the right ones (companion form)
+#: are biorthogonal to ~1e-11 only (7e-12 on the 1 080-state random model, against 1e-13 for
+#: geev's own): without this, 354 of its 1 080 rows were coupled and V was inverted.
+_WEAK_COUPLING = 1e-9
 
 
 def _left_inverse(VL: np.ndarray, VR: np.ndarray):
@@ -334,9 +345,15 @@ def _left_inverse(VL: np.ndarray, VR: np.ndarray):
     escapes all four probes with probability below 1e-8), and only the flagged rows are formed
     exactly.
 
-    Returns ``(dots, clusters, None)`` with ``dots = diag(Uᴴ V)`` and ``clusters`` a list of
-    ``(J, G_JJ⁻¹)``; ``(dots, [], V⁻¹)`` when the clusters are too large (one inverse); or
-    ``None`` when ``V`` is singular."""
+    Couplings up to ``_WEAK_COUPLING`` of the row are left to one step of iterative refinement
+    of the products with ``V⁻¹`` (``x₁ = x₀ + W (b − V x₀)`` with ``x₀ = W b``, ``W`` the
+    scaled left vectors and cluster rows; Higham, Accuracy and Stability of Numerical
+    Algorithms, 2nd ed., SIAM 2002, §12.1): only rows with a larger coupling go to clusters.
+
+    Returns ``(dots, clusters, None, refine)`` with ``dots = diag(Uᴴ V)``, ``clusters`` a list
+    of ``(J, G_JJ⁻¹)`` and ``refine`` True when couplings are left to the refinement step;
+    ``(dots, [], V⁻¹, False)`` when the clusters are too large (one inverse); or ``None`` when
+    ``V`` is singular."""
     n = VR.shape[0]
     dots = np.einsum("ij,ij->j", VL.conj(), VR)                            # uₖᴴ vₖ
     Z = _probe_vectors(n)
@@ -345,13 +362,17 @@ def _left_inverse(VL: np.ndarray, VR: np.ndarray):
     # Accuracy and Stability of Numerical Algorithms, 2nd ed., 2002, §3.1): couplings under it
     # cannot be resolved and are not chased
     limit = _BIORTH_TOL * np.abs(dots) + n * np.finfo(float).eps
-    flagged = np.flatnonzero(~(np.abs(Y).max(axis=1) <= limit))
+    ymax = np.abs(Y).max(axis=1)
+    if np.all(ymax <= limit):
+        return dots, [], None, False
+    strong = _WEAK_COUPLING * np.abs(dots) + n * np.finfo(float).eps
+    flagged = np.flatnonzero(~(ymax <= strong))
     if not len(flagged):
-        return dots, [], None
+        return dots, [], None, True
     if len(flagged) <= _CLUSTER_SHARE * n:
         G = VL[:, flagged].conj().T @ VR                                    # exact rows
         G[np.arange(len(flagged)), flagged] = 0.0
-        rows, cols = np.nonzero(~(np.abs(G) <= limit[flagged, None]))
+        rows, cols = np.nonzero(~(np.abs(G) <= strong[flagged, None]))
         import scipy.sparse as sp
         from scipy.sparse.csgraph import connected_components
 
@@ -369,9 +390,9 @@ def _left_inverse(VL: np.ndarray, VR: np.ndarray):
                     clusters.append((J, np.linalg.inv(GJ)))
                 except np.linalg.LinAlgError:
                     return None
-            return dots, clusters, None
+            return dots, clusters, None, True
     try:
-        return dots, [], np.linalg.inv(VR)
+        return dots, [], np.linalg.inv(VR), False
     except np.linalg.LinAlgError:
         return None
 
@@ -425,8 +446,8 @@ class ModalForm:
         inverse = _left_inverse(VL, VR)
         if inverse is None:
             return
-        dots, clusters, WT = inverse
-        self._dots, self._clusters = dots, clusters
+        dots, clusters, WT, refine = inverse
+        self._dots, self._clusters, self._refine = dots, clusters, refine
         if WT is None:
             # κₖ = ‖wₖ‖ ‖vₖ‖ with unit uₖ, vₖ: 1/|uₖᴴ vₖ| outside the clusters
             with np.errstate(divide="ignore", over="ignore"):
@@ -444,7 +465,8 @@ class ModalForm:
         self.q = q
         self.kappa = kappa
         if q == 0:
-            self.lam, self.CV, self.WB = lam, _rc(sys_.C, VR), self._left_times(sys_.B)
+            self.lam, self.CV = lam, _rc(sys_.C, VR)
+            self.WB = self._left_times(sys_.B, refine=True)
             self.Vx = VR
             self.kappa_modes = kappa
             self.ok = True
@@ -507,13 +529,30 @@ class ModalForm:
             WT = self._VL.conj().T / self._dots[:, None]
             for J, Ginv in self._clusters:
                 WT[J] = Ginv @ self._VL[:, J].conj().T
+            if self._refine:
+                # the refinement step of _left_times for every column: W + W (I − V W)
+                E = -(self._VR @ WT)
+                E[np.diag_indices_from(E)] += 1.0
+                WT = WT + WT @ E
             self._Wx = WT
         return self._Wx
 
-    def _left_times(self, R: np.ndarray) -> np.ndarray:
+    def _left_times(self, R: np.ndarray, refine: bool = False) -> np.ndarray:
         """``V⁻¹ R`` for a real or complex R (n, k) of the diagonal part, without forming
         ``V⁻¹`` (``Uᴴ R = (Rᴴ U)ᴴ`` scaled by the rows, then the clusters: the product of
-        ``V⁻¹`` itself, without its n × n complex copy and division)."""
+        ``V⁻¹`` itself, without its n × n complex copy and division).
+
+        With ``refine``, and couplings of ``Uᴴ V`` left to it (:func:`_left_inverse`), one step
+        of iterative refinement ``x₁ = x₀ + W (R − V x₀)``: for ``V⁻¹ B`` of the modal sum.
+        The refinement's own correction ``V⁻¹ R`` of a small residual needs no more than
+        ``W R`` (its error is ``E`` times a correction that is itself small)."""
+        out = self._left_plain(R)
+        if refine and self._refine and not hasattr(self, "_Wx"):
+            resid = (R if np.iscomplexobj(R) else R.astype(complex)) - self._VR @ out
+            out += self._left_plain(resid)
+        return out
+
+    def _left_plain(self, R: np.ndarray) -> np.ndarray:
         complex_r = np.iscomplexobj(R)
         if hasattr(self, "_Wx"):
             return self._Wx @ R if complex_r else _cr(self._Wx, R)
@@ -725,7 +764,17 @@ class ModalForm:
         level ``eps ‖|A| |vₖ|‖`` (one product of |A| with |V|, sparse when A is)."""
         if not hasattr(self, "_dlam"):
             A = abs(self._state_matrix())
-            rho = np.linalg.norm(A @ np.abs(self.Vx), axis=0)
+            lam = self.lam
+            # |v̄| = |v|: one product per conjugate pair when the pairs are adjacent (LAPACK's
+            # order, the eigenvalue with Im λ > 0 first)
+            neg = np.flatnonzero(lam.imag < 0)
+            if len(neg) and neg[0] > 0 and np.array_equal(lam[neg - 1], lam[neg].conj()):
+                keep = np.flatnonzero(lam.imag >= 0)
+                rho = np.empty(len(lam))
+                rho[keep] = np.linalg.norm(A @ np.abs(self.Vx[:, keep]), axis=0)
+                rho[neg] = rho[neg - 1]
+            else:
+                rho = np.linalg.norm(A @ np.abs(self.Vx), axis=0)
             self._dlam = np.finfo(float).eps * rho * self.kappa_modes
         return self._dlam
 

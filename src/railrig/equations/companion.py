@@ -118,11 +118,11 @@ def _column_norms2(X: np.ndarray) -> np.ndarray:
 
 
 def _real_times(S: sp.csr_matrix, Z: np.ndarray) -> np.ndarray:
-    """``S @ Z`` for a real sparse S and a complex dense Z as two real products."""
-    out = np.empty(Z.shape, dtype=complex)
-    out.real = S @ np.ascontiguousarray(Z.real)
-    out.imag = S @ np.ascontiguousarray(Z.imag)
-    return out
+    """``S @ Z`` for a real sparse S and a complex dense Z as one real product: a C-ordered
+    complex (n, k) array viewed as real is (n, 2k) with the real and imaginary parts side by
+    side, and S acts on both alike (no copies of the parts)."""
+    Z = np.ascontiguousarray(Z)
+    return np.ascontiguousarray(S @ Z.view(np.float64)).view(complex)
 
 
 def _symmetric(X: np.ndarray) -> np.ndarray | None:
