@@ -15,7 +15,7 @@ that a change of the machine's load affects all alike; the load average is print
 Every goal is printed with "met" or "NOT MET".  The number of BLAS threads is the caller's
 (``OMP_NUM_THREADS``/``OPENBLAS_NUM_THREADS``): railrig and python-control get the same.
 
-Run: ``.venv/bin/python benchmarks/bound.py [--bodies 90 --elements 400]``.
+Run: ``.venv/bin/python benchmarks/bound.py [--bodies 90 --elements 400] [--train 5x11]``.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from unittest import mock
 
 import control
 import numpy as np
-from models import random_bodies
+from models import random_bodies, row_error, train_model
 
 import railrig
 from railrig.analysis import frequency as fr
@@ -42,12 +42,20 @@ def main() -> None:
     ap.add_argument("--bodies", type=int, default=90)
     ap.add_argument("--elements", type=int, default=400)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--train", default="",
+                    help="COACHESxSEGMENTS: a train of flexible coaches (benchmarks/models.py, "
+                         "e.g. 5x11, the 1 020-state row of families.py) instead of the "
+                         "random-coupled bodies")
     args = ap.parse_args()
-    sys_ = railrig.state_space(random_bodies(args.bodies, args.elements))
+    if args.train:
+        coaches, segments = (int(v) for v in args.train.lower().split("x"))
+        sys_ = railrig.state_space(train_model(coaches, segments))
+    else:
+        sys_ = railrig.state_space(random_bodies(args.bodies, args.elements))
     f = np.linspace(0.1, 60.0, 2000)
     s = 2j * np.pi * f
     A, B, C = sys_.A, sys_.B, sys_.C
-    print(f"random-coupled bodies: {sys_.n_states} states, {np.count_nonzero(A) / A.size:.1%} "
+    print(f"{sys_.name}: {sys_.n_states} states, {np.count_nonzero(A) / A.size:.1%} "
           f"non-zeros in A, {B.shape[1]} inputs, {C.shape[0]} outputs, {len(f)} frequencies; "
           f"load average {os.getloadavg()[0]:.1f}")
 
@@ -94,8 +102,7 @@ def main() -> None:
     n = sys_.n_states
     h = frf.values
     ref = np.stack([C @ np.linalg.solve(sk * np.eye(n) - A, B) + sys_.D for sk in s[sub]], -1)
-    scale = np.abs(ref).max(axis=(1, 2), keepdims=True)
-    worst = float(np.max(np.abs(h[:, :, sub] - ref) / scale))
+    worst = row_error(h[:, :, sub], ref)     # outputs zero in the reference: absolute
     r_bound = t_frf / med["eig + solve + GEMM (bound)"]
     r_modal = med["railrig modal_analysis"] / med["eig"]
     r_peer = med["python-control frequency_response"] / t_frf

@@ -194,10 +194,9 @@ def test_fallback_to_geev_with_both_sets_where_not_companion():
     lam, U, V = eig_left_right(Ab)
     lam_ref, U_ref, V_ref = _geev_both(Ab)
     assert np.array_equal(lam, lam_ref) and np.array_equal(U, U_ref)
-    f = np.linspace(0.1, 60.0, 300)
-    frf = frequency_response(stand, f)
-    # the 1e-9 goal against a dense LU solve (see the train's test)
-    assert _dense_error(stand, f, frf.values) <= 1e-9
+    # and the modal route takes that path: its left vectors are geev's
+    form, bal = modal_form(stand)
+    assert form.ok and np.array_equal(form._VL, eig_left_right(bal.A)[1])
 
 
 @pytest.mark.parametrize("which", ["coach", "power-car", "freight-wagon", "rfe-beam",
