@@ -327,7 +327,7 @@ _CLUSTER_SHARE = 0.5
 _WEAK_COUPLING = 1e-9
 
 
-def _left_inverse(VL: np.ndarray, VR: np.ndarray):
+def _left_inverse(VL: np.ndarray, VR: np.ndarray, lam: np.ndarray | None = None):
     """The rows of ``V⁻¹`` from the unit left vectors ``U`` (columns of ``VL``) and right
     vectors ``V`` (columns of ``VR``) of one eigendecomposition.
 
@@ -350,6 +350,10 @@ def _left_inverse(VL: np.ndarray, VR: np.ndarray):
     scaled left vectors and cluster rows; Higham, Accuracy and Stability of Numerical
     Algorithms, 2nd ed., SIAM 2002, §12.1): only rows with a larger coupling go to clusters.
 
+    With the eigenvalues ``lam`` in LAPACK's order (a conjugate pair in adjacent columns, the
+    vectors conjugate), the exact rows are formed for one member of each pair: ``G_k̄j =
+    conj(G_k j̄)`` (``u_k̄ = ū_k``, ``v_j̄ = v̄_j``), half the product.
+
     Returns ``(dots, clusters, None, refine)`` with ``dots = diag(Uᴴ V)``, ``clusters`` a list
     of ``(J, G_JJ⁻¹)`` and ``refine`` True when couplings are left to the refinement step;
     ``(dots, [], V⁻¹, False)`` when the clusters are too large (one inverse); or ``None`` when
@@ -370,7 +374,7 @@ def _left_inverse(VL: np.ndarray, VR: np.ndarray):
     if not len(flagged):
         return dots, [], None, True
     if len(flagged) <= _CLUSTER_SHARE * n:
-        G = VL[:, flagged].conj().T @ VR                                    # exact rows
+        G = _exact_rows(VL, VR, flagged, lam)
         G[np.arange(len(flagged)), flagged] = 0.0
         rows, cols = np.nonzero(~(np.abs(G) <= strong[flagged, None]))
         import scipy.sparse as sp
@@ -395,6 +399,30 @@ def _left_inverse(VL: np.ndarray, VR: np.ndarray):
         return dots, [], np.linalg.inv(VR), False
     except np.linalg.LinAlgError:
         return None
+
+
+def _exact_rows(VL: np.ndarray, VR: np.ndarray, rows: np.ndarray,
+                lam: np.ndarray | None) -> np.ndarray:
+    """The rows ``rows`` of ``Uᴴ V``; for the second member of a conjugate pair (LAPACK's
+    adjacent order, checked on ``lam``) from the first one's row, ``G_k̄ = conj(G_k)[perm]``
+    with ``perm`` swapping the members of every pair."""
+    n = VR.shape[0]
+    if lam is not None and len(lam) == n:
+        first = np.flatnonzero(lam.imag > 0)
+        if len(first) and first[-1] + 1 < n and np.array_equal(lam[first + 1],
+                                                                 lam[first].conj()):
+            perm = np.arange(n)
+            perm[first], perm[first + 1] = first + 1, first
+            base = np.union1d(rows[lam[rows].imag >= 0], perm[rows[lam[rows].imag < 0]])
+            Gb = VL[:, base].conj().T @ VR
+            G = np.empty((len(rows), n), dtype=complex)
+            at = np.searchsorted(base, np.where(lam[rows].imag >= 0, rows, perm[rows]))
+            own = lam[rows].imag >= 0
+            G[own] = Gb[at[own]]
+            if (~own).any():
+                G[~own] = Gb[at[~own]][:, perm].conj()
+            return G
+    return VL[:, rows].conj().T @ VR
 
 
 @functools.lru_cache(maxsize=8)
@@ -443,7 +471,7 @@ class ModalForm:
         if lam is None:
             return
         self._VL, self._VR = VL, VR
-        inverse = _left_inverse(VL, VR)
+        inverse = _left_inverse(VL, VR, lam)
         if inverse is None:
             return
         dots, clusters, WT, refine = inverse
