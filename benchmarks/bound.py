@@ -31,6 +31,7 @@ from models import random_bodies, row_error, train_model
 
 import railrig
 from railrig.analysis import frequency as fr
+from railrig.analysis import modal as modal_module
 from railrig.analysis.frequency import eig_left_right, frequency_response
 from railrig.analysis.modal import modal_analysis
 from railrig.analysis.numerics import balanced, balancing_scale
@@ -77,6 +78,10 @@ def main() -> None:
         with mock.patch.object(fr, "companion_form", lambda system: None):
             return frequency_response(sys_, f)
 
+    def modal_both_sets():
+        with mock.patch.object(modal_module, "companion_form", lambda system: None):
+            return modal_analysis(sys_)
+
     runs = {"eig": lambda: np.linalg.eig(A),
             "geev with left and right vectors": lambda: eig_left_right(Ab),
             "geev right vectors + derived left": lambda: eig_left_right(Ab, derived),
@@ -84,14 +89,17 @@ def main() -> None:
             "railrig frequency_response (auto)": lambda: frequency_response(sys_, f),
             "the same, geev left vectors": frf_both_sets,
             "railrig modal_analysis": lambda: modal_analysis(sys_),
+            "modal_analysis, geev left vectors": modal_both_sets,
             "python-control frequency_response": lambda: ct.frequency_response(2 * np.pi * f)}
     times = {k: [] for k in runs}
+    cpu = {k: [] for k in runs}    # CPU time of the process: less sensitive to the others' load
     out = {}
     for _ in range(args.repeat):
         for k, fn in runs.items():
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             out[k] = fn()
             times[k].append(time.perf_counter() - t0)
+            cpu[k].append(time.process_time() - c0)
     med = {k: float(np.median(v)) for k, v in times.items()}
     for k, v in med.items():
         print(f"  {k:36s} {v:8.3f} s")
@@ -129,6 +137,14 @@ def main() -> None:
     print(f"  ratios (medians): FRF / eig {t_frf / med['eig']:.2f}, FRF with geev left / eig "
           f"{med['the same, geev left vectors'] / med['eig']:.2f}, geev right + derived / geev"
           f" both {r_derive:.2f}")
+    for new, old in (("geev right vectors + derived left", "geev with left and right vectors"),
+                     ("railrig frequency_response (auto)", "the same, geev left vectors"),
+                     ("railrig modal_analysis", "modal_analysis, geev left vectors")):
+        wall = np.array(times[new]) / np.array(times[old])
+        proc = np.array(cpu[new]) / np.array(cpu[old])
+        print(f"  {new} / {old}, per round: wall median {np.median(wall):.3f} "
+              f"({wall.min():.2f}–{wall.max():.2f}), CPU median {np.median(proc):.3f} "
+              f"({proc.min():.2f}–{proc.max():.2f})")
     print(f"  load average {os.getloadavg()[0]:.1f} at the end; BLAS threads "
           f"{os.environ.get('OPENBLAS_NUM_THREADS', os.environ.get('OMP_NUM_THREADS', 'unset'))}")
 

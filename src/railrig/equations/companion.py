@@ -81,48 +81,39 @@ class CompanionForm:
         """The same form for the vectors of ``S⁻¹ A S`` with ``S = diag(scale)``."""
         return CompanionForm(self.mass, self.damping, np.asarray(scale, dtype=float))
 
-    def left_vectors(self, lam: np.ndarray, V: np.ndarray) -> np.ndarray:
-        """Unit-norm left eigenvectors ``u_k`` (``u_kᴴ A_b = λ_k u_kᴴ``) of the eigenvalues
-        ``lam`` (k,) with right eigenvectors ``V`` (2n, k) of ``A_b = S⁻¹ A S``.
+    def left_vectors(self, wi: np.ndarray, vr: np.ndarray) -> np.ndarray:
+        """Unit-norm left eigenvectors of ``A_b = S⁻¹ A S`` (``u_kᴴ A_b = λ_k u_kᴴ``) in
+        LAPACK geev's real packing (as its ``VL``), from its packed right vectors ``vr``
+        (2n, 2n) and the imaginary parts ``wi`` of the eigenvalues.
 
-        With ``S V = [V₁; V₂]`` (``V₂ = V₁ diag(λ)`` for exact eigenvectors) the left vectors
-        are ``u = S conj([M V₂ + C V₁ ; M V₁])``, i.e. ``y = [(λM + C) φ ; M φ]`` with each
+        With ``S x_b = [v₁; v₂]`` (``v₂ = λ v₁`` for exact eigenvectors) the left vectors are
+        ``u_b = S conj([M v₂ + C v₁ ; M v₁])``, i.e. ``y = [(λM + C) φ ; M φ]`` with each
         product taken from the half of the computed vector it multiplies: then the left
-        residual is ``yᵀA − λyᵀ = [(C r₁ − M r₂)ᵀ, (M r₁)ᵀ]`` for the right residual ``A v −
-        λ v = [r₁; r₂]`` (up to the rounding of ``M⁻¹K``, ``M⁻¹C`` in A) — no factor λ or K
+        residual is ``yᵀA − λyᵀ = [(C r₁ − M r₂)ᵀ, (M r₁)ᵀ]`` for the right residual ``A x − λ
+        x = [r₁; r₂]`` (up to the rounding of ``M⁻¹K``, ``M⁻¹C`` in A) — no factor λ or K
         (reading φ from one half alone and multiplying by λ made residuals up to 10⁴ times
-        geev's own on the coach).  Normalised to unit 2-norm."""
-        lam = np.asarray(lam, dtype=complex)
-        V = np.asarray(V)
+        geev's own on the coach).  The map is real and linear, so it acts on the packed real
+        and imaginary parts alike (one real product per matrix for all 2n columns); the
+        conjugate flips the sign of the imaginary column of every pair.  Each vector is
+        normalised to unit 2-norm (a pair's two columns together)."""
         n, s = self.n, self.scale
-        V1 = V[:n] * s[:n, None]
-        V2 = V[n:] * s[n:, None]
-        U = np.empty((2 * n, len(lam)), dtype=complex)
-        U[n:] = _real_times(self.mass, V1)
-        U[:n] = _real_times(self.mass, V2)
-        U[:n] += _real_times(self.damping, V1)
-        U *= s[:, None]
-        np.conjugate(U, out=U)
-        norm = np.sqrt(_column_norms2(U))
+        V1 = np.multiply(vr[:n], s[:n, None], order="C")
+        V2 = np.multiply(vr[n:], s[n:, None], order="C")
+        Y = np.empty((2 * n, vr.shape[1]), order="F")    # LAPACK's layout, as geev's VL
+        Y[n:] = self.mass @ V1
+        Y[:n] = self.mass @ V2
+        Y[:n] += self.damping @ V1
+        Y *= s[:, None]
+        pairs = np.flatnonzero(wi > 0)
+        Y[:, pairs + 1] *= -1.0              # u = ȳ: Im u = −Im y
+        norm2 = np.einsum("ik,ik->k", Y, Y)
+        if len(pairs):
+            norm2[pairs] += norm2[pairs + 1]
+            norm2[pairs + 1] = norm2[pairs]
+        norm = np.sqrt(norm2)
         norm[~(norm > 0)] = 1.0
-        U /= norm[None, :]
-        return U
-
-
-def _column_norms2(X: np.ndarray) -> np.ndarray:
-    """``Σ_i |X_ik|²`` for every column k (real arithmetic on a complex X)."""
-    if np.iscomplexobj(X):
-        return (np.einsum("ik,ik->k", X.real, X.real)
-                + np.einsum("ik,ik->k", X.imag, X.imag))
-    return np.einsum("ik,ik->k", X, X)
-
-
-def _real_times(S: sp.csr_matrix, Z: np.ndarray) -> np.ndarray:
-    """``S @ Z`` for a real sparse S and a complex dense Z as one real product: a C-ordered
-    complex (n, k) array viewed as real is (n, 2k) with the real and imaginary parts side by
-    side, and S acts on both alike (no copies of the parts)."""
-    Z = np.ascontiguousarray(Z)
-    return np.ascontiguousarray(S @ Z.view(np.float64)).view(complex)
+        Y /= norm[None, :]
+        return Y
 
 
 def _symmetric(X: np.ndarray) -> np.ndarray | None:
@@ -183,8 +174,8 @@ def eig_left_right(A: np.ndarray, companion: CompanionForm | None = None):
 
     With ``companion`` (the :class:`CompanionForm` of ``A``, its ``scale`` the balancing that
     made ``A`` from the model's state matrix) geev computes the right vectors only, and the
-    left ones are derived from them (see the module) for one member of every conjugate pair,
-    the other being its conjugate."""
+    left ones are derived from them (see the module) in LAPACK's packing, the real and
+    imaginary parts of one member of every conjugate pair (the other is its conjugate)."""
     A = np.asarray(A, dtype=float)
     geev, geev_lwork = sla.get_lapack_funcs(("geev", "geev_lwork"), (A,))
     want_left = companion is None
@@ -194,25 +185,19 @@ def eig_left_right(A: np.ndarray, companion: CompanionForm | None = None):
     if info != 0:
         return None, None, None
     wr, wi, vl, vr, info = geev(A, compute_vl=int(want_left), compute_vr=1, lwork=int(work))
-    if info != 0 or not np.all(np.isfinite(vr)) or (want_left and not np.all(np.isfinite(vl))):
+    if info != 0 or not np.all(np.isfinite(vr)):
+        return None, None, None
+    if not want_left:
+        vl = companion.left_vectors(wi, vr)
+    if not np.all(np.isfinite(vl)):
         return None, None, None
     lam = wr + 1j * wi
     pairs = np.flatnonzero(wi > 0)       # first column of each pair: v = re + i·im, then v̄
     out = []
-    for packed in ((vl, vr) if want_left else (vr,)):
-        full = packed.astype(complex)    # Fortran order, as LAPACK returned it
+    for packed in (vl, vr):
+        full = packed.astype(complex)    # the order LAPACK (or the derivation) gave it
         if len(pairs):
             full[:, pairs] = packed[:, pairs] + 1j * packed[:, pairs + 1]
             full[:, pairs + 1] = full[:, pairs].conj()
         out.append(full)
-    if want_left:
-        return lam, out[0], out[1]
-    V = out[0]
-    keep = np.flatnonzero(wi >= 0)       # real eigenvalues and the first of every pair
-    U = np.empty_like(V)                 # Fortran order: whole columns are written
-    U[:, keep] = companion.left_vectors(lam[keep], V[:, keep])
-    if len(pairs):
-        U[:, pairs + 1] = U[:, pairs].conj()
-    if not np.all(np.isfinite(U)):
-        return None, None, None
-    return lam, U, V
+    return lam, out[0], out[1]
