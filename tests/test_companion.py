@@ -25,6 +25,7 @@ import scipy.linalg as sla
 from scipy.optimize import linear_sum_assignment
 
 import railrig
+from railrig.analysis import frequency as fr
 from railrig.analysis.frequency import frequency_response, modal_form
 from railrig.analysis.modal import modal_analysis
 from railrig.analysis.numerics import balanced, balancing_scale
@@ -136,7 +137,7 @@ def test_modal_form_with_derived_left_vectors_inverts_v(which, train, random_bod
     sys_ = {"random": random_bodies, "train": train}.get(which)
     if sys_ is None:
         sys_ = railrig.state_space(railrig.load_model(which))
-    form, _ = modal_form(sys_)
+    form, _ = modal_form(sys_, derive_left=True)
     assert form.ok
     assert form.q == 0 or which != "random"
     W, V = form.Wx, form.Vx
@@ -161,8 +162,11 @@ def _dense_error(sys_, f, h, points=12):
     return float(np.max(np.abs(h[:, :, sub] - ref) / scale))
 
 
+@pytest.mark.parametrize("derive", [True, False])
 @pytest.mark.parametrize("method", ["auto", "modal"])
-def test_frequency_response_of_the_train_matches_dense_lu(train, method):
+def test_frequency_response_of_the_train_matches_dense_lu(train, method, derive, monkeypatch):
+    """Both ways of getting the left vectors (derived, geev's) on the identical coaches."""
+    monkeypatch.setattr(fr, "DERIVE_LEFT_VECTORS", derive)
     f = np.linspace(0.1, 60.0, 400)
     frf = frequency_response(train, f, method=method)
     assert frf.method.startswith("modal")
@@ -195,7 +199,7 @@ def test_fallback_to_geev_with_both_sets_where_not_companion():
     lam_ref, U_ref, V_ref = _geev_both(Ab)
     assert np.array_equal(lam, lam_ref) and np.array_equal(U, U_ref)
     # and the modal route takes that path: its left vectors are geev's
-    form, bal = modal_form(stand)
+    form, bal = modal_form(stand, derive_left=True)
     assert form.ok and np.array_equal(form._VL, eig_left_right(bal.A)[1])
 
 

@@ -318,13 +318,16 @@ _BIORTH_TOL = 1e-12
 #: 1 020 rows in clusters of ≤ 10, flag 280 rows and invert V: 0.34 s against 0.02 s)
 _CLUSTER_SHARE = 0.5
 #: Couplings of ``Uᴴ V`` (relative to the row's diagonal entry) up to which they are removed by
-#: one step of iterative refinement of ``V⁻¹ B`` instead of a block inverse: with ``W V = I +
-#: E`` the step leaves ``‖E‖²``, and ``‖E‖ ≤ ‖E‖_F ≤ √n · 10 · 1e-9`` (the probes under-
-#: estimate a row by 10× with probability below 1e-8) is 3e-7 at 1 000 states, so ``‖E‖²``
-#: stays below ``_BIORTH_TOL``.  Left vectors derived from the right ones (companion form)
-#: are biorthogonal to ~1e-11 only (7e-12 on the 1 080-state random model, against 1e-13 for
-#: geev's own): without this, 354 of its 1 080 rows were coupled and V was inverted.
-_WEAK_COUPLING = 1e-9
+#: ``_REFINE_STEPS`` steps of iterative refinement of ``V⁻¹ B`` instead of a block inverse: with
+#: ``W V = I + E`` the steps leave ``‖E‖^(steps+1)``, and ``‖E‖ ≤ ‖E‖_F ≤ √n · 10 · 1e-6`` (the
+#: probes underestimate a row by 10× with probability below 1e-8) is 3.2e-4 at 1 000 states,
+#: so ``‖E‖⁴ ≈ 1e-14`` stays below ``_BIORTH_TOL``.  Left vectors derived from the right ones
+#: (companion form) are biorthogonal to ~1e-11 only where geev's reach 1e-13 (7e-12 on the
+#: 1 080-state random model: without this, 354 of its 1 080 rows were coupled and V was
+#: inverted), and on the 5-coach train 245 rows have couplings above 1e-9, 134 above 1e-6
+#: (geev's vectors: 120 rows in clusters).
+_WEAK_COUPLING = 1e-6
+_REFINE_STEPS = 3
 
 
 def _left_inverse(VL: np.ndarray, VR: np.ndarray, lam: np.ndarray | None = None):
@@ -345,8 +348,8 @@ def _left_inverse(VL: np.ndarray, VR: np.ndarray, lam: np.ndarray | None = None)
     escapes all four probes with probability below 1e-8), and only the flagged rows are formed
     exactly.
 
-    Couplings up to ``_WEAK_COUPLING`` of the row are left to one step of iterative refinement
-    of the products with ``V⁻¹`` (``x₁ = x₀ + W (b − V x₀)`` with ``x₀ = W b``, ``W`` the
+    Couplings up to ``_WEAK_COUPLING`` of the row are left to iterative refinement of the
+    products with ``V⁻¹`` (``x ← x + W (b − V x)`` from ``x = W b``, ``W`` the
     scaled left vectors and cluster rows; Higham, Accuracy and Stability of Numerical
     Algorithms, 2nd ed., SIAM 2002, §12.1): only rows with a larger coupling go to clusters.
 
@@ -558,10 +561,12 @@ class ModalForm:
             for J, Ginv in self._clusters:
                 WT[J] = Ginv @ self._VL[:, J].conj().T
             if self._refine:
-                # the refinement step of _left_times for every column: W + W (I − V W)
-                E = -(self._VR @ WT)
-                E[np.diag_indices_from(E)] += 1.0
-                WT = WT + WT @ E
+                # Newton–Schulz steps W ← W + W (I − V W) (the error squares at each step),
+                # as accurate as the refinement of _left_times after two
+                for _ in range(2):
+                    E = -(self._VR @ WT)
+                    E[np.diag_indices_from(E)] += 1.0
+                    WT = WT + WT @ E
             self._Wx = WT
         return self._Wx
 
@@ -570,14 +575,16 @@ class ModalForm:
         ``V⁻¹`` (``Uᴴ R = (Rᴴ U)ᴴ`` scaled by the rows, then the clusters: the product of
         ``V⁻¹`` itself, without its n × n complex copy and division).
 
-        With ``refine``, and couplings of ``Uᴴ V`` left to it (:func:`_left_inverse`), one step
-        of iterative refinement ``x₁ = x₀ + W (R − V x₀)``: for ``V⁻¹ B`` of the modal sum.
+        With ``refine``, and couplings of ``Uᴴ V`` left to it (:func:`_left_inverse`),
+        ``_REFINE_STEPS`` steps of iterative refinement ``x ← x + W (R − V x)``: for ``V⁻¹ B``
+        of the modal sum.
         The refinement's own correction ``V⁻¹ R`` of a small residual needs no more than
         ``W R`` (its error is ``E`` times a correction that is itself small)."""
         out = self._left_plain(R)
         if refine and self._refine and not hasattr(self, "_Wx"):
-            resid = (R if np.iscomplexobj(R) else R.astype(complex)) - self._VR @ out
-            out += self._left_plain(resid)
+            Rc = R if np.iscomplexobj(R) else R.astype(complex)
+            for _ in range(_REFINE_STEPS):
+                out += self._left_plain(Rc - self._VR @ out)
         return out
 
     def _left_plain(self, R: np.ndarray) -> np.ndarray:
@@ -1314,17 +1321,30 @@ def _h_direct(sys_: StateSpace, s: np.ndarray) -> np.ndarray:
     return out
 
 
-def modal_form(sys_: StateSpace) -> tuple[ModalForm, StateSpace]:
+#: Whether the modal frequency-response route derives the left eigenvectors from the right
+#: ones when A is the companion form of symmetric M, C, K (railrig.equations.companion).  Off:
+#: in interleaved runs (benchmarks/bound.py) it made the eigendecomposition 2–15 % cheaper but
+#: the whole frequency response not measurably (0.95–1.08 of the time with geev's own left
+#: vectors on the 1 080-state random model and the 5-coach train): the derived vectors are less
+#: biorthogonal, and the clusters and refinement steps that restore V⁻¹ V = I take it back.
+#: modal_analysis, which needs no V⁻¹, does derive them (0.91–0.93 of the time).
+DERIVE_LEFT_VECTORS = False
+
+
+def modal_form(sys_: StateSpace, derive_left: bool | None = None
+               ) -> tuple[ModalForm, StateSpace]:
     """The :class:`ModalForm` of the balanced ``sys_`` (LAPACK gebal, see
-    :mod:`railrig.analysis.numerics`), and that balanced system.  When ``sys_.A`` is the plain
-    companion form of the model's symmetric M, C, K (:func:`railrig.equations.companion.
-    companion_form`), geev computes the right eigenvectors only and the left ones are
-    derived from them; otherwise geev computes both sets."""
+    :mod:`railrig.analysis.numerics`), and that balanced system.  With ``derive_left``
+    (default ``DERIVE_LEFT_VECTORS``) and ``sys_.A`` the plain companion form of the model's
+    symmetric M, C, K (:func:`railrig.equations.companion.companion_form`), geev computes the
+    right eigenvectors only and the left ones are derived from them; otherwise geev computes
+    both sets."""
     if not np.all(np.isfinite(sys_.A)):
         raise AnalysisError(f"system '{sys_.name}': A has non-finite entries")
     scale = _balancing_scale(sys_.A)
     bal = _balanced(sys_, scale)
-    companion = companion_form(sys_)
+    derive = DERIVE_LEFT_VECTORS if derive_left is None else derive_left
+    companion = companion_form(sys_) if derive else None
     if companion is not None:
         companion = companion.with_scale(scale)
     return ModalForm(bal, companion=companion), bal
