@@ -26,8 +26,10 @@ LAPACK's left vectors ``u`` (``uᴴ A = λ uᴴ``) are ``u = ȳ``, and for the b
 ``A_b = S⁻¹ A S`` (S diagonal) the vectors are ``x_b = S⁻¹ x`` and ``u_b = S u``.
 
 Computing the left vectors so, instead of by LAPACK geev, leaves geev the right vectors only
-(measured 0.70 s against 0.92 s with both sets at 1 080 states); the derivation is two sparse
-products with M and C and O(n²) scalings.  It is taken only when the state matrix is, to
+(CPU time measured 0.69 s against 0.78 s with both sets at 1 080 states, at load ~4); the
+derivation is one real sparse product with M and C each and O(n²) scalings (~0.03 s).
+``railrig.analysis.modal.modal_analysis`` uses it; the modal frequency response does not by
+default (see ``railrig.analysis.frequency.DERIVE_LEFT_VECTORS``).  It is taken only when the state matrix is, to
 rounding, the companion form of symmetric M, C, K (:func:`companion_form`): otherwise —
 actuator or other first-order states, speed-dependent creep forces or gyroscopic terms
 (non-symmetric C, K), a matrix not built from the model's mechanics — geev computes both sets.
