@@ -3,8 +3,11 @@ elements, 4 force inputs, 6 acceleration outputs, 2 000 frequencies 0.1–60 Hz)
 automatic frequency response and modal_analysis against the bound they cannot beat, one
 ``numpy.linalg.eig`` (eigenvalues and right vectors) plus the GEMM of the modal sum
 ``(C V) diag(1/(s − λ)) (V⁻¹ B)`` over all frequencies, and against python-control + slycot.
-The geev call with left and right vectors that both railrig routes make is timed as well (the
-part of their cost that is the eigendecomposition itself).
+The geev call with left and right vectors is timed as well (what the frequency response makes),
+and geev with right vectors only plus the left vectors derived from them for the companion form
+of symmetric M, C, K (railrig.equations.companion; what modal_analysis makes); and each route
+the other way (frequency_response with the derivation switched on, modal_analysis with it
+switched off), interleaved with the rest, with the per-round ratios of the pairs.
 
 Medians of ``--repeat`` runs (default 3), every measurement interleaved with the others so
 that a change of the machine's load affects all alike; the load average is printed.
@@ -12,7 +15,7 @@ that a change of the machine's load affects all alike; the load average is print
 Every goal is printed with "met" or "NOT MET".  The number of BLAS threads is the caller's
 (``OMP_NUM_THREADS``/``OPENBLAS_NUM_THREADS``): railrig and python-control get the same.
 
-Run: ``.venv/bin/python benchmarks/bound.py [--bodies 90 --elements 400]``.
+Run: ``.venv/bin/python benchmarks/bound.py [--bodies 90 --elements 400] [--train 5x11]``.
 """
 
 from __future__ import annotations
@@ -20,14 +23,19 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from unittest import mock
 
 import control
 import numpy as np
-from models import random_bodies
+from models import random_bodies, row_error, train_model
 
 import railrig
+from railrig.analysis import frequency as fr
+from railrig.analysis import modal as modal_module
 from railrig.analysis.frequency import eig_left_right, frequency_response
 from railrig.analysis.modal import modal_analysis
+from railrig.analysis.numerics import balanced, balancing_scale
+from railrig.equations.companion import companion_form
 
 
 def main() -> None:
@@ -35,12 +43,20 @@ def main() -> None:
     ap.add_argument("--bodies", type=int, default=90)
     ap.add_argument("--elements", type=int, default=400)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--train", default="",
+                    help="COACHESxSEGMENTS: a train of flexible coaches (benchmarks/models.py, "
+                         "e.g. 5x11, the 1 020-state row of families.py) instead of the "
+                         "random-coupled bodies")
     args = ap.parse_args()
-    sys_ = railrig.state_space(random_bodies(args.bodies, args.elements))
+    if args.train:
+        coaches, segments = (int(v) for v in args.train.lower().split("x"))
+        sys_ = railrig.state_space(train_model(coaches, segments))
+    else:
+        sys_ = railrig.state_space(random_bodies(args.bodies, args.elements))
     f = np.linspace(0.1, 60.0, 2000)
     s = 2j * np.pi * f
     A, B, C = sys_.A, sys_.B, sys_.C
-    print(f"random-coupled bodies: {sys_.n_states} states, {np.count_nonzero(A) / A.size:.1%} "
+    print(f"{sys_.name}: {sys_.n_states} states, {np.count_nonzero(A) / A.size:.1%} "
           f"non-zeros in A, {B.shape[1]} inputs, {C.shape[0]} outputs, {len(f)} frequencies; "
           f"load average {os.getloadavg()[0]:.1f}")
 
@@ -52,19 +68,38 @@ def main() -> None:
         return G @ K
 
     ct = control.ss(A, B, C, sys_.D)
+    scale = balancing_scale(A)
+    Ab = balanced(sys_, scale).A
+    companion = companion_form(sys_)
+    print(f"  state matrix in plain companion form of symmetric M, C, K: {companion is not None}")
+    derived = companion.with_scale(scale) if companion is not None else None
+
+    def frf_derived():
+        with mock.patch.object(fr, "DERIVE_LEFT_VECTORS", True):
+            return frequency_response(sys_, f)
+
+    def modal_both_sets():
+        with mock.patch.object(modal_module, "companion_form", lambda system: None):
+            return modal_analysis(sys_)
+
     runs = {"eig": lambda: np.linalg.eig(A),
-            "geev with left and right vectors": lambda: eig_left_right(A),
+            "geev with left and right vectors": lambda: eig_left_right(Ab),
+            "geev right vectors + derived left": lambda: eig_left_right(Ab, derived),
             "eig + solve + GEMM (bound)": bound,
             "railrig frequency_response (auto)": lambda: frequency_response(sys_, f),
+            "the same, left vectors derived": frf_derived,
             "railrig modal_analysis": lambda: modal_analysis(sys_),
+            "modal_analysis, geev left vectors": modal_both_sets,
             "python-control frequency_response": lambda: ct.frequency_response(2 * np.pi * f)}
     times = {k: [] for k in runs}
+    cpu = {k: [] for k in runs}    # CPU time of the process: less sensitive to the others' load
     out = {}
     for _ in range(args.repeat):
         for k, fn in runs.items():
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             out[k] = fn()
             times[k].append(time.perf_counter() - t0)
+            cpu[k].append(time.process_time() - c0)
     med = {k: float(np.median(v)) for k, v in times.items()}
     for k, v in med.items():
         print(f"  {k:36s} {v:8.3f} s")
@@ -75,8 +110,7 @@ def main() -> None:
     n = sys_.n_states
     h = frf.values
     ref = np.stack([C @ np.linalg.solve(sk * np.eye(n) - A, B) + sys_.D for sk in s[sub]], -1)
-    scale = np.abs(ref).max(axis=(1, 2), keepdims=True)
-    worst = float(np.max(np.abs(h[:, :, sub] - ref) / scale))
+    worst = row_error(h[:, :, sub], ref)     # outputs zero in the reference: absolute
     r_bound = t_frf / med["eig + solve + GEMM (bound)"]
     r_modal = med["railrig modal_analysis"] / med["eig"]
     r_peer = med["python-control frequency_response"] / t_frf
@@ -92,9 +126,21 @@ def main() -> None:
     # difference of two medians taken under load can come out negative
     best = {k: float(np.min(v)) for k, v in times.items()}
     geev = best["geev with left and right vectors"]
-    print(f"  besides geev (left and right vectors; shortest runs): frequency_response "
-          f"{best['railrig frequency_response (auto)'] - geev:.3f} s, modal_analysis "
-          f"{best['railrig modal_analysis'] - geev:.3f} s")
+    geev_r = best["geev right vectors + derived left"]
+    print(f"  shortest runs: frequency_response {best['railrig frequency_response (auto)']:.3f} s"
+          f" ({best['railrig frequency_response (auto)'] - geev:.3f} s besides geev both), with "
+          f"derived left vectors {best['the same, left vectors derived']:.3f} s "
+          f"({best['the same, left vectors derived'] - geev_r:.3f} s besides geev right + "
+          f"derived left); modal_analysis {best['railrig modal_analysis'] - geev_r:.3f} s "
+          f"besides geev right + derived left")
+    for new, old in (("geev right vectors + derived left", "geev with left and right vectors"),
+                     ("the same, left vectors derived", "railrig frequency_response (auto)"),
+                     ("railrig modal_analysis", "modal_analysis, geev left vectors")):
+        wall = np.array(times[new]) / np.array(times[old])
+        proc = np.array(cpu[new]) / np.array(cpu[old])
+        print(f"  {new} / {old}, per round: wall median {np.median(wall):.3f} "
+              f"({wall.min():.2f}–{wall.max():.2f}), CPU median {np.median(proc):.3f} "
+              f"({proc.min():.2f}–{proc.max():.2f})")
     print(f"  load average {os.getloadavg()[0]:.1f} at the end; BLAS threads "
           f"{os.environ.get('OPENBLAS_NUM_THREADS', os.environ.get('OMP_NUM_THREADS', 'unset'))}")
 

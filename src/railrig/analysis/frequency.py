@@ -64,10 +64,12 @@ import pandas as pd
 import scipy.linalg as sla
 import xarray as xr
 
+from ..equations.companion import CompanionForm, companion_form, eig_left_right
 from ..equations.statespace import StateSpace, as_system
 from ..errors import AnalysisError, InputError, check_labels
 from ..model import Model
 from .numerics import balanced as _balanced
+from .numerics import balancing_scale as _balancing_scale
 from .numerics import schur_eigenvalues as _schur_eigenvalues
 
 __all__ = [
@@ -85,6 +87,7 @@ __all__ = [
     "route_costs",
     "structure",
     "eig_left_right",
+    "modal_form",
     "gemm_rate",
     "time_per_frequency",
 ]
@@ -302,33 +305,6 @@ def _cr(Z: np.ndarray, R: np.ndarray) -> np.ndarray:
     return out
 
 
-def eig_left_right(A: np.ndarray):
-    """Eigenvalues with unit-norm left and right eigenvectors of a real matrix, ``(lam, U,
-    V)`` with ``A V = V diag(lam)`` and ``Uᴴ A = diag(lam) Uᴴ`` (LAPACK geev called directly;
-    the real-packed vectors of a conjugate pair are expanded to complex columns), or
-    ``(None, None, None)`` when LAPACK fails or returns non-finite values."""
-    A = np.asarray(A, dtype=float)
-    geev, geev_lwork = sla.get_lapack_funcs(("geev", "geev_lwork"), (A,))
-    # the optimal workspace (blocked Hessenberg reduction): the wrapper's default of 4n runs
-    # the unblocked code, measured 1.5–2× slower at 1 080 states
-    work, info = geev_lwork(A.shape[0], compute_vl=1, compute_vr=1)
-    if info != 0:
-        return None, None, None
-    wr, wi, vl, vr, info = geev(A, compute_vl=1, compute_vr=1, lwork=int(work))
-    if info != 0 or not (np.all(np.isfinite(vr)) and np.all(np.isfinite(vl))):
-        return None, None, None
-    lam = wr + 1j * wi
-    pairs = np.flatnonzero(wi > 0)       # first column of each pair: v = re + i·im, then v̄
-    out = []
-    for packed in (vl, vr):
-        full = packed.astype(complex)
-        if len(pairs):
-            full[:, pairs] = packed[:, pairs] + 1j * packed[:, pairs + 1]
-            full[:, pairs + 1] = full[:, pairs].conj()
-        out.append(full)
-    return lam, out[0], out[1]
-
-
 #: Probe vectors of the biorthogonality check of the left and right eigenvectors
 _BIORTH_PROBES = 4
 #: Off-diagonal size of ``Uᴴ V`` relative to the diagonal entry of its row, above which (and
@@ -336,11 +312,25 @@ _BIORTH_PROBES = 4
 #: as coupled: the rows of ``V⁻¹`` then satisfy ``W V = I`` to this size off the diagonal
 _BIORTH_TOL = 1e-12
 #: Largest share of the states in clusters of coupled left/right vectors handled block by
-#: block; above it ``V⁻¹`` is one inverse
-_CLUSTER_SHARE = 0.25
+#: block; above it ``V⁻¹`` is one inverse.  Forming f exact rows of ``Uᴴ V`` costs 8 f n²
+#: real operations against ~11 n³ for the complex inverse, so half the states is still well
+#: below the inverse (a quarter made the 5-coach train with derived left vectors, 245 of
+#: 1 020 rows in clusters of ≤ 10, flag 280 rows and invert V: 0.34 s against 0.02 s)
+_CLUSTER_SHARE = 0.5
+#: Couplings of ``Uᴴ V`` (relative to the row's diagonal entry) up to which they are removed by
+#: ``_REFINE_STEPS`` steps of iterative refinement of ``V⁻¹ B`` instead of a block inverse: with
+#: ``W V = I + E`` the steps leave ``‖E‖^(steps+1)``, and ``‖E‖ ≤ ‖E‖_F ≤ √n · 10 · 1e-6`` (the
+#: probes underestimate a row by 10× with probability below 1e-8) is 3.2e-4 at 1 000 states,
+#: so ``‖E‖⁴ ≈ 1e-14`` stays below ``_BIORTH_TOL``.  Left vectors derived from the right ones
+#: (companion form) are biorthogonal to ~1e-11 only where geev's reach 1e-13 (7e-12 on the
+#: 1 080-state random model: without this, 354 of its 1 080 rows were coupled and V was
+#: inverted), and on the 5-coach train 245 rows have couplings above 1e-9, 134 above 1e-6
+#: (geev's vectors: 120 rows in clusters).
+_WEAK_COUPLING = 1e-6
+_REFINE_STEPS = 3
 
 
-def _left_inverse(VL: np.ndarray, VR: np.ndarray):
+def _left_inverse(VL: np.ndarray, VR: np.ndarray, lam: np.ndarray | None = None):
     """The rows of ``V⁻¹`` from the unit left vectors ``U`` (columns of ``VL``) and right
     vectors ``V`` (columns of ``VR``) of one eigendecomposition.
 
@@ -358,9 +348,19 @@ def _left_inverse(VL: np.ndarray, VR: np.ndarray):
     escapes all four probes with probability below 1e-8), and only the flagged rows are formed
     exactly.
 
-    Returns ``(dots, clusters, None)`` with ``dots = diag(Uᴴ V)`` and ``clusters`` a list of
-    ``(J, G_JJ⁻¹)``; ``(dots, [], V⁻¹)`` when the clusters are too large (one inverse); or
-    ``None`` when ``V`` is singular."""
+    Couplings up to ``_WEAK_COUPLING`` of the row are left to iterative refinement of the
+    products with ``V⁻¹`` (``x ← x + W (b − V x)`` from ``x = W b``, ``W`` the
+    scaled left vectors and cluster rows; Higham, Accuracy and Stability of Numerical
+    Algorithms, 2nd ed., SIAM 2002, §12.1): only rows with a larger coupling go to clusters.
+
+    With the eigenvalues ``lam`` in LAPACK's order (a conjugate pair in adjacent columns, the
+    vectors conjugate), the exact rows are formed for one member of each pair: ``G_k̄j =
+    conj(G_k j̄)`` (``u_k̄ = ū_k``, ``v_j̄ = v̄_j``), half the product.
+
+    Returns ``(dots, clusters, None, refine)`` with ``dots = diag(Uᴴ V)``, ``clusters`` a list
+    of ``(J, G_JJ⁻¹)`` and ``refine`` True when couplings are left to the refinement step;
+    ``(dots, [], V⁻¹, False)`` when the clusters are too large (one inverse); or ``None`` when
+    ``V`` is singular."""
     n = VR.shape[0]
     dots = np.einsum("ij,ij->j", VL.conj(), VR)                            # uₖᴴ vₖ
     Z = _probe_vectors(n)
@@ -369,13 +369,17 @@ def _left_inverse(VL: np.ndarray, VR: np.ndarray):
     # Accuracy and Stability of Numerical Algorithms, 2nd ed., 2002, §3.1): couplings under it
     # cannot be resolved and are not chased
     limit = _BIORTH_TOL * np.abs(dots) + n * np.finfo(float).eps
-    flagged = np.flatnonzero(~(np.abs(Y).max(axis=1) <= limit))
+    ymax = np.abs(Y).max(axis=1)
+    if np.all(ymax <= limit):
+        return dots, [], None, False
+    strong = _WEAK_COUPLING * np.abs(dots) + n * np.finfo(float).eps
+    flagged = np.flatnonzero(~(ymax <= strong))
     if not len(flagged):
-        return dots, [], None
+        return dots, [], None, True
     if len(flagged) <= _CLUSTER_SHARE * n:
-        G = VL[:, flagged].conj().T @ VR                                    # exact rows
+        G = _exact_rows(VL, VR, flagged, lam)
         G[np.arange(len(flagged)), flagged] = 0.0
-        rows, cols = np.nonzero(~(np.abs(G) <= limit[flagged, None]))
+        rows, cols = np.nonzero(~(np.abs(G) <= strong[flagged, None]))
         import scipy.sparse as sp
         from scipy.sparse.csgraph import connected_components
 
@@ -393,11 +397,35 @@ def _left_inverse(VL: np.ndarray, VR: np.ndarray):
                     clusters.append((J, np.linalg.inv(GJ)))
                 except np.linalg.LinAlgError:
                     return None
-            return dots, clusters, None
+            return dots, clusters, None, True
     try:
-        return dots, [], np.linalg.inv(VR)
+        return dots, [], np.linalg.inv(VR), False
     except np.linalg.LinAlgError:
         return None
+
+
+def _exact_rows(VL: np.ndarray, VR: np.ndarray, rows: np.ndarray,
+                lam: np.ndarray | None) -> np.ndarray:
+    """The rows ``rows`` of ``Uᴴ V``; for the second member of a conjugate pair (LAPACK's
+    adjacent order, checked on ``lam``) from the first one's row, ``G_k̄ = conj(G_k)[perm]``
+    with ``perm`` swapping the members of every pair."""
+    n = VR.shape[0]
+    if lam is not None and len(lam) == n:
+        first = np.flatnonzero(lam.imag > 0)
+        if len(first) and first[-1] + 1 < n and np.array_equal(lam[first + 1],
+                                                                 lam[first].conj()):
+            perm = np.arange(n)
+            perm[first], perm[first + 1] = first + 1, first
+            base = np.union1d(rows[lam[rows].imag >= 0], perm[rows[lam[rows].imag < 0]])
+            Gb = VL[:, base].conj().T @ VR
+            G = np.empty((len(rows), n), dtype=complex)
+            at = np.searchsorted(base, np.where(lam[rows].imag >= 0, rows, perm[rows]))
+            own = lam[rows].imag >= 0
+            G[own] = Gb[at[own]]
+            if (~own).any():
+                G[~own] = Gb[at[~own]][:, perm].conj()
+            return G
+    return VL[:, rows].conj().T @ VR
 
 
 @functools.lru_cache(maxsize=8)
@@ -421,10 +449,14 @@ class ModalForm:
     ``limit`` is the condition number above which an eigenvalue goes to the block and
     ``max_block`` the largest block accepted.  The time-response recursion
     (:mod:`railrig.analysis.timeresp`) uses the same split through ``lam``, ``Vx``, ``Wx`` (the
-    diagonal part in the coordinates of ``sys_``), ``T11``, ``Sr`` and ``Sinv_r``."""
+    diagonal part in the coordinates of ``sys_``), ``T11``, ``Sr`` and ``Sinv_r``.
+
+    ``companion`` (:func:`railrig.equations.companion.companion_form` of the model's state
+    matrix, with the balancing that made ``sys_`` from it) lets geev compute the right
+    eigenvectors only; the left ones follow from them (see :func:`modal_form`)."""
 
     def __init__(self, sys_: StateSpace, limit: float = EIGEN_CONDITION_LIMIT,
-                 max_block: int = 12):
+                 max_block: int = 12, companion: CompanionForm | None = None):
         self.ok = False
         A = sys_.A
         self.A, self.B, self.C = A, sys_.B, sys_.C
@@ -435,15 +467,18 @@ class ModalForm:
         # §7.2), so no inverse of V and no Schur form is needed unless some κₖ exceeds the
         # limit (measured on the 1 080-state random model: 1.3 eig against 2.7 eig for the
         # Schur form + eig(T) + inv(V) of before).
-        lam, VL, VR = eig_left_right(A)
+        # With ``companion`` (the state matrix is the companion form of symmetric M, C, K;
+        # railrig.equations.companion) geev computes the right vectors only and the left ones
+        # are derived from them.
+        lam, VL, VR = eig_left_right(A, companion)
         if lam is None:
             return
         self._VL, self._VR = VL, VR
-        inverse = _left_inverse(VL, VR)
+        inverse = _left_inverse(VL, VR, lam)
         if inverse is None:
             return
-        dots, clusters, WT = inverse
-        self._dots, self._clusters = dots, clusters
+        dots, clusters, WT, refine = inverse
+        self._dots, self._clusters, self._refine = dots, clusters, refine
         if WT is None:
             # κₖ = ‖wₖ‖ ‖vₖ‖ with unit uₖ, vₖ: 1/|uₖᴴ vₖ| outside the clusters
             with np.errstate(divide="ignore", over="ignore"):
@@ -461,7 +496,8 @@ class ModalForm:
         self.q = q
         self.kappa = kappa
         if q == 0:
-            self.lam, self.CV, self.WB = lam, _rc(sys_.C, VR), self._left_times(sys_.B)
+            self.lam, self.CV = lam, _rc(sys_.C, VR)
+            self.WB = self._left_times(sys_.B, refine=True)
             self.Vx = VR
             self.kappa_modes = kappa
             self.ok = True
@@ -524,13 +560,34 @@ class ModalForm:
             WT = self._VL.conj().T / self._dots[:, None]
             for J, Ginv in self._clusters:
                 WT[J] = Ginv @ self._VL[:, J].conj().T
+            if self._refine:
+                # Newton–Schulz steps W ← W + W (I − V W) (the error squares at each step),
+                # as accurate as the refinement of _left_times after two
+                for _ in range(2):
+                    E = -(self._VR @ WT)
+                    E[np.diag_indices_from(E)] += 1.0
+                    WT = WT + WT @ E
             self._Wx = WT
         return self._Wx
 
-    def _left_times(self, R: np.ndarray) -> np.ndarray:
+    def _left_times(self, R: np.ndarray, refine: bool = False) -> np.ndarray:
         """``V⁻¹ R`` for a real or complex R (n, k) of the diagonal part, without forming
         ``V⁻¹`` (``Uᴴ R = (Rᴴ U)ᴴ`` scaled by the rows, then the clusters: the product of
-        ``V⁻¹`` itself, without its n × n complex copy and division)."""
+        ``V⁻¹`` itself, without its n × n complex copy and division).
+
+        With ``refine``, and couplings of ``Uᴴ V`` left to it (:func:`_left_inverse`),
+        ``_REFINE_STEPS`` steps of iterative refinement ``x ← x + W (R − V x)``: for ``V⁻¹ B``
+        of the modal sum.
+        The refinement's own correction ``V⁻¹ R`` of a small residual needs no more than
+        ``W R`` (its error is ``E`` times a correction that is itself small)."""
+        out = self._left_plain(R)
+        if refine and self._refine and not hasattr(self, "_Wx"):
+            Rc = R if np.iscomplexobj(R) else R.astype(complex)
+            for _ in range(_REFINE_STEPS):
+                out += self._left_plain(Rc - self._VR @ out)
+        return out
+
+    def _left_plain(self, R: np.ndarray) -> np.ndarray:
         complex_r = np.iscomplexobj(R)
         if hasattr(self, "_Wx"):
             return self._Wx @ R if complex_r else _cr(self._Wx, R)
@@ -742,7 +799,17 @@ class ModalForm:
         level ``eps ‖|A| |vₖ|‖`` (one product of |A| with |V|, sparse when A is)."""
         if not hasattr(self, "_dlam"):
             A = abs(self._state_matrix())
-            rho = np.linalg.norm(A @ np.abs(self.Vx), axis=0)
+            lam = self.lam
+            # |v̄| = |v|: one product per conjugate pair when the pairs are adjacent (LAPACK's
+            # order, the eigenvalue with Im λ > 0 first)
+            neg = np.flatnonzero(lam.imag < 0)
+            if len(neg) and neg[0] > 0 and np.array_equal(lam[neg - 1], lam[neg].conj()):
+                keep = np.flatnonzero(lam.imag >= 0)
+                rho = np.empty(len(lam))
+                rho[keep] = np.linalg.norm(A @ np.abs(self.Vx[:, keep]), axis=0)
+                rho[neg] = rho[neg - 1]
+            else:
+                rho = np.linalg.norm(A @ np.abs(self.Vx), axis=0)
             self._dlam = np.finfo(float).eps * rho * self.kappa_modes
         return self._dlam
 
@@ -1254,9 +1321,37 @@ def _h_direct(sys_: StateSpace, s: np.ndarray) -> np.ndarray:
     return out
 
 
+#: Whether the modal frequency-response route derives the left eigenvectors from the right
+#: ones when A is the companion form of symmetric M, C, K (railrig.equations.companion).  Off:
+#: in interleaved runs (benchmarks/bound.py) it made the eigendecomposition 2–15 % cheaper but
+#: the whole frequency response not measurably (0.95–1.08 of the time with geev's own left
+#: vectors on the 1 080-state random model and the 5-coach train): the derived vectors are less
+#: biorthogonal, and the clusters and refinement steps that restore V⁻¹ V = I take it back.
+#: modal_analysis, which needs no V⁻¹, does derive them (0.91–0.93 of the time).
+DERIVE_LEFT_VECTORS = False
+
+
+def modal_form(sys_: StateSpace, derive_left: bool | None = None
+               ) -> tuple[ModalForm, StateSpace]:
+    """The :class:`ModalForm` of the balanced ``sys_`` (LAPACK gebal, see
+    :mod:`railrig.analysis.numerics`), and that balanced system.  With ``derive_left``
+    (default ``DERIVE_LEFT_VECTORS``) and ``sys_.A`` the plain companion form of the model's
+    symmetric M, C, K (:func:`railrig.equations.companion.companion_form`), geev computes the
+    right eigenvectors only and the left ones are derived from them; otherwise geev computes
+    both sets."""
+    if not np.all(np.isfinite(sys_.A)):
+        raise AnalysisError(f"system '{sys_.name}': A has non-finite entries")
+    scale = _balancing_scale(sys_.A)
+    bal = _balanced(sys_, scale)
+    derive = DERIVE_LEFT_VECTORS if derive_left is None else derive_left
+    companion = companion_form(sys_) if derive else None
+    if companion is not None:
+        companion = companion.with_scale(scale)
+    return ModalForm(bal, companion=companion), bal
+
+
 def _modal_or_schur(sys_: StateSpace, s: np.ndarray, info: dict) -> tuple[np.ndarray, str]:
-    bal = _balanced(sys_)
-    form = ModalForm(bal)
+    form, bal = modal_form(sys_)
     if form.ok:
         h, refined = form.evaluate_auto(s)
         if refined:
@@ -1294,7 +1389,8 @@ def _evaluate(sys_: StateSpace, s: np.ndarray, method: str) -> tuple[np.ndarray,
         else:
             h, used = _h_superlu(sys_, s), "sparse"
     elif method == "modal":
-        h, used = _h_modal(_balanced(sys_), s), "modal"
+        form, bal = modal_form(sys_)
+        h, used = _h_modal(bal, s, form), "modal"
     elif method == "schur":
         h, used = _h_schur(_balanced(sys_), s), "schur"
     elif method in ("sparse", "banded"):
