@@ -1322,13 +1322,13 @@ def _h_direct(sys_: StateSpace, s: np.ndarray) -> np.ndarray:
 
 
 #: Whether the modal frequency-response route derives the left eigenvectors from the right
-#: ones when A is the companion form of symmetric M, C, K (railrig.equations.companion).  Off:
-#: in interleaved runs (benchmarks/bound.py) it made the eigendecomposition 2–15 % cheaper but
-#: the whole frequency response not measurably (0.95–1.08 of the time with geev's own left
-#: vectors on the 1 080-state random model and the 5-coach train): the derived vectors are less
-#: biorthogonal, and the clusters and refinement steps that restore V⁻¹ V = I take it back.
-#: modal_analysis, which needs no V⁻¹, does derive them (0.91–0.93 of the time).
-DERIVE_LEFT_VECTORS = False
+#: ones when A is the companion form of symmetric M, C, K (railrig.equations.companion).  On:
+#: on the idle machine (load 0.3–1.4, one BLAS thread, benchmarks/bound.py, per-round medians)
+#: the whole frequency response took 0.83 (random 1 080-state model) and 0.93 (5-coach train) of
+#: the time with geev's own left vectors.  On a loaded machine the gain was within the noise
+#: (0.95–1.08): the derived vectors are less biorthogonal, and the refinement steps that restore
+#: V⁻¹ V = I cost part of what geev saves.  modal_analysis, which needs no V⁻¹, derives them too.
+DERIVE_LEFT_VECTORS = True
 
 
 def modal_form(sys_: StateSpace, derive_left: bool | None = None
