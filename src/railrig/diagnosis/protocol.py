@@ -347,19 +347,26 @@ def pair_distinguishability(fuzzy, model, pairs: Sequence[str], *,
     from .evaluation import faulty_elements as elements_of
     from .faults import Fault, OperatingCondition, Scenario
     from .features import FeatureSet, expected_features
-    from .fuzzy import REFERENCE_FACTOR
+    from .fuzzy import PATTERN_FACTORS, REFERENCE_FACTOR
 
     labels = [r["label"] for r in fuzzy.rules]
     path = {r["label"]: r["path"] for r in fuzzy.rules}
     smooth = np.asarray(getattr(fuzzy, "smooth", np.ones(len(fuzzy.feature_names), bool)))
     S = np.array([np.where(smooth, r["sensitivity"], 0.0) for r in fuzzy.rules])
-    curves = getattr(fuzzy, "curves", None)
-    patterns = S[:, None, :] if curves is None else np.where(smooth, np.asarray(curves), 0.0)
     fs = FeatureSet.from_dict(fuzzy.feature_set)
     cond = OperatingCondition(payload_kg=float(fuzzy.reference["payload_kg"]),
                               speed_m_s=float(fuzzy.reference["speed_m_s"]))
     inst = fs.instrument(model)  # as the fuzzy diagnoser's sensitivities are computed
     f0 = expected_features(inst, Scenario((), cond), fs).values
+    if getattr(fuzzy, "curves", None) is None:
+        patterns = S[:, None, :]
+    else:
+        # the whole curve from 25 to 90 % lost, whatever severity range the diagnoser was
+        # trained on (its own curves cover that range only): whether the sensors can tell a
+        # pair from a single fault at any severity is a property of the model
+        patterns = np.array([[np.where(smooth, (expected_features(
+            inst, Scenario((Fault(path[lb], f),), cond), fs).values - f0) / fuzzy.sigma, 0.0)
+            for f in PATTERN_FACTORS] for lb in labels])
     groups, nearest = {}, {}
     for pair in sorted(set(pairs)):
         members = sorted(elements_of(pair))
