@@ -840,6 +840,27 @@ class ModalForm:
         scale[~(scale > 0)] = 1.0
         return scale
 
+    def _yardsticks(self, s: np.ndarray, h: np.ndarray, hp: np.ndarray) -> np.ndarray:
+        """(p, m): what the error of each channel at the probes is measured against.
+
+        ``Mₒᵢ`` is the largest |H| of channel (o, i) over the plain sum ``h`` (F, p, m) and the
+        refined probes ``hp``, ``Sₒ`` the output's scale (:meth:`_scales`: its largest |H|,
+        or the noise floor of an output zero to rounding) and ``cᵢ = maxₒ Mₒᵢ`` the size of
+        input column i.  The yardstick is ``min(Sₒ, cᵢ maxⱼ Mₒⱼ/cⱼ)``: never above the
+        output's largest |H| (the accuracy goal is relative to it, so an accepted probe is
+        within ``REFINE_TOL`` of it in every channel), and for an input of a smaller unit
+        (a small ``cᵢ``) as much smaller, so that an error confined to its channels is seen
+        as well.  Outputs judged on the noise floor keep it."""
+        M = np.maximum(np.abs(h).max(axis=0), np.abs(hp).max(axis=0))          # (p, m)
+        scale = self._scales(s, M[None])                                         # (p,)
+        col = M.max(axis=0)
+        col[~(col > 0)] = 1.0
+        yard = np.minimum(scale[:, None], col[None, :] * (M / col[None, :]).max(
+            axis=1, keepdims=True))
+        floor = ~(M.max(axis=1) >= scale)
+        yard[floor] = scale[floor, None]
+        return np.where(yard > 0, yard, scale[:, None])
+
     def rounding_bound(self, s: np.ndarray, scale: np.ndarray) -> np.ndarray:
         """A-priori bound of the rounding error of the plain modal sum at ``s`` (f,), the
         largest over outputs relative to ``scale`` (p,): the eigenvalue errors
@@ -870,12 +891,13 @@ class ModalForm:
         the 1/|s − λ| growth stays above the tolerance (1.5 times it, for safety), a failing
         spread probe the whole grid.
 
-        With more than two inputs the probes refine two fixed pseudo-random combinations of
-        the input columns, each column first scaled by its largest |H| so that inputs of
-        different units weigh alike: an error in any one channel shows in both combinations
-        (with probability one), at a quarter of the cost for the coach's 8 inputs."""
+        The probes refine every input column, and each channel's change is measured against
+        its yardstick (:meth:`_yardsticks`: at most the output's largest |H|, smaller for an
+        input of a smaller unit), so a probe that passes bounds the plain sum's error there in
+        every channel by ``REFINE_TOL`` of the output's largest |H| (plus the refined value's
+        own error, ~1e-12 of it on the stands)."""
         h = self.evaluate(s)
-        F, m = len(s), self.B.shape[1]
+        F = len(s)
         spread = np.unique(np.linspace(0, F - 1, min(F, 16)).astype(int))
         # lightly damped poles (ζ < 0.05: elsewhere |s − λ| ≥ |Re λ| bounds the growth by 20)
         # within the span of the grid
@@ -895,25 +917,17 @@ class ModalForm:
         probe = np.unique(np.concatenate(
             [always, [k for k in candidates.tolist() if bound[k] > REFINE_TOL]])).astype(int)
         self.probes = probe        # the probed grid indices of the last call (for inspection)
-        h0 = h[probe]                                                   # (f, p, m)
-        # scales from the probes (the pole probes sit on the resonance peaks; a pass over
-        # the whole result measured ~1 ms a pass on the coach)
-        w = None
-        if m > 2:
-            col = np.abs(h0).max(axis=(0, 1))
-            col[~(col > 0)] = 1.0
-            w = np.random.default_rng(20261212).standard_normal((m, 2)) / col[:, None]
-            hp = self.evaluate_refined(s[probe], w)
-            h0 = h0 @ w
-        else:
-            hp = self.evaluate_refined(s[probe])
+        # every input column refined at the probes: a random combination of the columns
+        # (formerly two for more than two inputs, at a quarter of the cost for the coach's 8)
+        # does not bound the error of each channel — the errors of the columns may cancel in
+        # it, and relative to the combination's own largest |H| (the channels of an output
+        # added up) it understated the error of the power car on the servo-hydraulic stand at
+        # 0.1 Hz by 2.8× (1.2e-10 seen, 3.4e-10 of the output's largest |H| in fact)
+        hp = self.evaluate_refined(s[probe])
         if not np.all(np.isfinite(hp)):
             return self.evaluate_refined(s), True
-        # each output relative to its largest |H| over the whole grid (the plain sum; the
-        # probes alone can miss the resonance peaks) and at the probes
-        whole = h if w is None else _combine(h, w)
-        scale = self._scales(s[probe], np.concatenate([whole, hp]), w)[None, :, None]
-        err = np.max(np.abs(hp - h0) / scale, axis=(1, 2))             # per probe
+        err = np.max(np.abs(hp - h[probe]) / self._yardsticks(s[probe], h, hp)[None],
+                     axis=(1, 2))                                      # per probe
         self.probe_errors = err
         failing = probe[err > REFINE_TOL]
         if not len(failing):
@@ -947,16 +961,6 @@ def _nearest(s: np.ndarray, lam: np.ndarray) -> np.ndarray:
         # the first of two equally near points, as argmin would take
         return np.where(np.abs(w[hi] - b) < np.abs(w[lo] - b), hi, lo)
     return np.argmin(np.abs(s[None, :] - lam[:, None]), axis=1)
-
-
-def _combine(h: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``h @ w`` for h (F, p, m) and w (m, k): one product per output over all frequencies
-    when h is the (output, input, frequency) layout viewed as (F, p, m) — as the modal sum
-    returns it — instead of F small products (measured 3.5× faster on the coach)."""
-    hp = np.transpose(h, (1, 2, 0))
-    if not hp.flags.c_contiguous:
-        return h @ w
-    return np.transpose(np.matmul(w.T[None], hp), (2, 0, 1))
 
 
 def _h_modal(sys_: StateSpace, s: np.ndarray, form: ModalForm | None = None) -> np.ndarray:
