@@ -774,7 +774,7 @@ class ModalForm:
                 f = len(sc)
                 g = (1.0 / (sc[:, None] - self.lam[None, :])).T[:, :, None]   # (r, f, 1)
                 Y0 = (g * WB[:, None, :]).reshape(r, f * k)
-                X0 = self.Vx @ Y0                                             # (n, f·k)
+                X0 = self._right_times(Y0)                                    # (n, f·k)
                 H0 = self.CV @ Y0                                             # (p, f·k)
                 if q:
                     Mq = sc[:, None, None] * np.eye(q)[None] - self.T11[None]  # (f, q, q)
@@ -782,14 +782,104 @@ class ModalForm:
                     Z0 = Z0.transpose(1, 0, 2).reshape(q, f * k)
                     X0 += self.Sr @ Z0
                     H0 += self.Cr @ Z0
-                R = (np.broadcast_to(Bw[:, None, :], (n, f, k)).reshape(n, f * k)
-                     - np.repeat(sc, k)[None, :] * X0 + A @ X0)
-                dH = self.CV @ (self._left_times(R).reshape(r, f, k) * g).reshape(r, f * k)
+                # A X₀ for the real A as a real product with the (re, im) columns of X₀ side
+                # by side: a complex X₀ would make A complex (a copy of A per chunk) and the
+                # product complex
+                X0 = np.ascontiguousarray(X0)
+                R = (A @ X0.view(np.float64)).view(complex)
+                R -= np.repeat(sc, k)[None, :] * X0
+                R.reshape(n, f, k)[...] += Bw[:, None, :]
+                dH = self.CV @ (self._left_times_pairs(R).reshape(r, f, k) * g).reshape(
+                    r, f * k)
                 if q:
                     SR = (self.Sinv_r @ R).reshape(q, f, k).transpose(1, 0, 2)
                     Y = np.linalg.solve(Mq, SR).transpose(1, 0, 2).reshape(q, f * k)
                     dH += self.Cr @ Y
                 out[a:a + f] = (H0 + dH).reshape(p, f, k).transpose(1, 0, 2)
+        return out
+
+    def _pair_bases(self):
+        """Real bases of the eigenvector factors for the products of the refinement step, or
+        ``None`` unless the eigenvalues come in adjacent conjugate pairs (LAPACK's order).
+
+        The columns of ``V`` and the rows of ``Uᴴ`` (or of ``V⁻¹`` when it is formed) of a
+        conjugate pair are conjugate, so a product with a complex matrix needs only the real
+        and imaginary parts of the first member: ``v y₁ + v̄ y₂ = (Re v)(y₁ + y₂) + (Im v)
+        i(y₁ − y₂)`` and ``w R = a + i b``, ``w̄ R = a − i b`` with ``a = (Re w) R``, ``b =
+        (Im w) R`` — one real product (4 real operations per entry) instead of a complex one
+        (8), half the flops of the two n × n products of every refined frequency and column.
+
+        Returns ``(first, second, real, Qv, Ql, formed)``: the indices of the first and
+        second members of the pairs and of the real eigenvalues, ``Qv`` (n, r) and ``Ql``
+        (r, n) real, and whether ``Ql`` is of the formed ``V⁻¹`` (else of ``Uᴴ``)."""
+        formed = hasattr(self, "_Wx")
+        cached = getattr(self, "_pair_basis_cache", False)
+        if cached is not False and (cached is None or cached[-1] == formed):
+            return cached
+        lam = self.lam
+        first = np.flatnonzero(lam.imag > 0)
+        second = first + 1
+        real = np.flatnonzero(lam.imag == 0)
+        if (2 * len(first) + len(real) != len(lam)
+                or (len(first) and (second[-1] >= len(lam)
+                                    or not np.array_equal(lam[second], lam[first].conj())))):
+            self._pair_basis_cache = None
+            return None
+        nf = len(first)
+
+        def columns(V, sign):
+            # (n, r) real: Re of the first members, sign × Im of them, the real ones
+            Q = np.empty((V.shape[0], V.shape[1]))
+            Q[:, :nf] = V.real[:, first]
+            Q[:, nf:2 * nf] = V.imag[:, first]
+            if sign < 0:
+                Q[:, nf:2 * nf] *= -1.0
+            Q[:, 2 * nf:] = V.real[:, real]
+            return Q
+
+        Qv = columns(self.Vx, 1.0)
+        # the rows of Uᴴ are the conjugated columns of U: Ql = (columns of U, Im negated)ᵀ,
+        # kept as the transposed view of a C-ordered array (BLAS takes it as it is)
+        Ql = columns(self._Wx.T, 1.0).T if formed else columns(self._VL, -1.0).T
+        self._pair_basis_cache = (first, second, real, Qv, Ql, formed)
+        return self._pair_basis_cache
+
+    def _right_times(self, Y: np.ndarray) -> np.ndarray:
+        """``V Y`` for a complex Y (r, N) of the diagonal part (:meth:`_pair_bases`)."""
+        bases = self._pair_bases()
+        if bases is None:
+            return self.Vx @ Y
+        first, second, real, Qv, _, _ = bases
+        coef = np.empty(Y.shape, dtype=complex)
+        nf = len(first)
+        np.add(Y[first], Y[second], out=coef[:nf])
+        coef[nf:2 * nf] = 1j * (Y[first] - Y[second])
+        coef[2 * nf:] = Y[real]
+        out = np.empty((Qv.shape[0], Y.shape[1]), dtype=complex)
+        np.matmul(Qv, coef.view(np.float64), out=out.view(np.float64))
+        return out
+
+    def _left_times_pairs(self, R: np.ndarray) -> np.ndarray:
+        """``V⁻¹ R`` for a complex R (n, N) as :meth:`_left_times` (no refinement), its n × n
+        product over the real bases of :meth:`_pair_bases`."""
+        bases = self._pair_bases()
+        if bases is None:
+            return self._left_times(R)
+        first, second, real, _, Ql, formed = bases
+        Rc = np.ascontiguousarray(R, dtype=complex)
+        P = np.empty((Ql.shape[0], Rc.shape[1]), dtype=complex)
+        np.matmul(Ql, Rc.view(np.float64), out=P.view(np.float64))
+        nf = len(first)
+        UR = np.empty_like(P)
+        a, b = P[:nf], 1j * P[nf:2 * nf]
+        UR[first] = a + b
+        UR[second] = a - b
+        UR[real] = P[2 * nf:]
+        if formed:
+            return UR                                                  # V⁻¹ R itself
+        out = UR / self._dots[:, None]
+        for J, Ginv in self._clusters:
+            out[J] = Ginv @ UR[J]
         return out
 
     def _mode_errors(self) -> np.ndarray:
