@@ -246,3 +246,42 @@ def test_trial_timing_gives_up_on_a_route_that_cannot_win():
     calls.clear()
     est = fr.time_per_frequency(setup, s, 10, give_up=np.inf)
     assert len(calls) == 1 + 3 * fr.TRIAL_REPEATS and np.isfinite(est)
+
+
+@pytest.mark.parametrize("name", ["coach-hydraulic-stand", "power-car-hydraulic-stand"])
+def test_hydraulic_stand_low_frequency_within_goal(name):
+    """The vehicles on the servo-hydraulic stand, 300 frequencies from 0.1 Hz: far below every
+    elastic mode the plain modal sum's error is flat in frequency (the eigenvector errors of
+    all modes, ``eps κₖ ‖cₒ‖ |wₖ bᵢ| / |s − λₖ|``, add up in channels such as the longitudinal
+    floor acceleration under a vertical actuator, 1e-3 of their peak there) at 1–3.5e-10 of
+    the output's largest |H| depending on the BLAS kernels.  The probe at 0.1 Hz must measure
+    that error in every channel (two random combinations of the 8 input columns saw 1.2e-10
+    where it was 3.4e-10), and the automatic route must meet the 1e-9 goal against dense LU
+    solves of the unbalanced system everywhere."""
+    sys_ = railrig.state_space(railrig.load_model(name))
+    f = np.linspace(0.1, 60.0, 300)
+    s = 2j * np.pi * f
+    ref = _dense(sys_, s)
+    scale = np.abs(ref).max(axis=(0, 2))                 # each output's largest |H|
+    frf = frequency_response(sys_, f)
+    assert frf.method.startswith("modal")
+    out = np.transpose(frf.values, (2, 0, 1)) - sys_.D[None] - s[:, None, None] * sys_.D1[None]
+    err = (np.abs(out - ref) / scale[None, :, None]).max(axis=(1, 2))
+    # the accuracy goal of the frequency response, 1e-9 of each output's largest |H| (the
+    # route refines wherever a probe changes by more than REFINE_TOL = 3e-10; measured at
+    # most 3.1e-10 on the four kernel sets, the dense reference itself within 5e-11)
+    assert err.max() <= 1e-9
+    # what a probe accepts is bounded by what it measured: the plain sum's error at a passing
+    # probe, relative to the output's largest |H|, is at most its probe error (measured
+    # against a yardstick no larger than that) plus the refined value's own error (~1e-12 of
+    # it against a refined dense solve; 2e-11 leaves a margin of 10 over the dense LU
+    # reference's rounding, 2–5e-12 at 0.1 Hz)
+    form, bal = fr.modal_form(sys_)
+    plain = form.evaluate(s)
+    form.evaluate_auto(s)
+    assert form.probes[0] == 0                           # 0.1 Hz is always probed
+    passing = form.probes[form.probe_errors <= fr.REFINE_TOL]
+    actual = (np.abs(plain[passing] - _dense(bal, s[passing], refine=True))
+              / np.abs(_dense(bal, s, refine=True)).max(axis=(0, 2))[None, :, None]).max(
+        axis=(1, 2))
+    assert np.all(actual <= form.probe_errors[np.isin(form.probes, passing)] + 2e-11)
