@@ -97,6 +97,48 @@ def test_left_vectors_of_repeated_eigenvalues_inverted_by_cluster():
     assert np.abs(h - ref).max() < 1e-9 * np.abs(ref).max()
 
 
+def test_refinement_products_over_real_pair_bases():
+    """The two n × n products of the refinement step run over real bases of the conjugate
+    eigenvector pairs (``v y₁ + v̄ y₂ = (Re v)(y₁ + y₂) + (Im v) i(y₁ − y₂)``, ``w R, w̄ R =
+    (Re w) R ± i (Im w) R``).  References: the complex product with V, and ``V⁻¹ R`` by an
+    independent LU solve (numpy.linalg.solve) — with clusters of repeated eigenvalues, then
+    with V⁻¹ formed; and on the coach on the servo-hydraulic stand (a split-off block, V⁻¹ of
+    the diagonal part formed) against the complex product with it."""
+    rng = np.random.default_rng(44)
+    k = np.r_[[4.0e4] * 3, rng.uniform(1e4, 1e5, 12)]
+    m = np.r_[[100.0] * 3, rng.uniform(50.0, 150.0, 12)]
+    c = np.r_[[50.0] * 3, rng.uniform(20.0, 80.0, 12)]
+    A0 = _oscillators(k, m, c)
+    n = A0.shape[0]
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    form = ModalForm(_system(Q.T @ A0 @ Q, rng.standard_normal((n, 2)),
+                             rng.standard_normal((3, n))))
+    assert form.ok and form.q == 0 and form._clusters
+    R = rng.standard_normal((n, 7)) + 1j * rng.standard_normal((n, 7))
+    Y = rng.standard_normal((n, 7)) + 1j * rng.standard_normal((n, 7))
+    ref = np.linalg.solve(form.Vx, R)
+    # V Y: the same sums in another order, n eps relative (measured ~1e-16); 1e-12 is wide.
+    # V⁻¹ R: cond(V) ~ 10 and the cluster couplings left below 1e-12 of their rows (see the
+    # test above): 1e-10 leaves a margin of 30
+    assert np.abs(form._right_times(Y) - form.Vx @ Y).max() < 1e-12 * np.abs(form.Vx @ Y).max()
+    assert np.abs(form._left_times_pairs(R) - ref).max() < 1e-10 * np.abs(ref).max()
+    assert not form._pair_bases()[-1]                  # Uᴴ's rows, V⁻¹ not formed
+    assert form.Wx.shape == (n, n)                     # V⁻¹ formed: its rows are used now
+    assert form._pair_bases()[-1]
+    assert np.abs(form._left_times_pairs(R) - ref).max() < 1e-10 * np.abs(ref).max()
+    stand = ModalForm(balanced(railrig.state_space(railrig.load_model(
+        "coach-hydraulic-stand"))))
+    assert stand.ok and stand.q == 2
+    r, N = len(stand.lam), stand.A.shape[0]
+    Rs = rng.standard_normal((N, 5)) + 1j * rng.standard_normal((N, 5))
+    Ys = rng.standard_normal((r, 5)) + 1j * rng.standard_normal((r, 5))
+    # the same sums in another order: n eps relative, measured 2e-15; 1e-12 is wide
+    want = stand.Wx @ Rs
+    assert np.abs(stand._left_times_pairs(Rs) - want).max() < 1e-12 * np.abs(want).max()
+    want = stand.Vx @ Ys
+    assert np.abs(stand._right_times(Ys) - want).max() < 1e-12 * np.abs(want).max()
+
+
 def test_distinct_eigenvalues_need_no_inverse():
     """Distinct eigenvalues: the rows of V⁻¹ are the scaled left vectors, no cluster and no
     inverse is formed, and κₖ = 1/|uₖᴴ vₖ| equals ‖wₖ‖‖vₖ‖ from an independent inverse."""
