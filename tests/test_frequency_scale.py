@@ -97,6 +97,48 @@ def test_left_vectors_of_repeated_eigenvalues_inverted_by_cluster():
     assert np.abs(h - ref).max() < 1e-9 * np.abs(ref).max()
 
 
+def test_refinement_products_over_real_pair_bases():
+    """The two n × n products of the refinement step run over real bases of the conjugate
+    eigenvector pairs (``v y₁ + v̄ y₂ = (Re v)(y₁ + y₂) + (Im v) i(y₁ − y₂)``, ``w R, w̄ R =
+    (Re w) R ± i (Im w) R``).  References: the complex product with V, and ``V⁻¹ R`` by an
+    independent LU solve (numpy.linalg.solve) — with clusters of repeated eigenvalues, then
+    with V⁻¹ formed; and on the coach on the servo-hydraulic stand (a split-off block, V⁻¹ of
+    the diagonal part formed) against the complex product with it."""
+    rng = np.random.default_rng(44)
+    k = np.r_[[4.0e4] * 3, rng.uniform(1e4, 1e5, 12)]
+    m = np.r_[[100.0] * 3, rng.uniform(50.0, 150.0, 12)]
+    c = np.r_[[50.0] * 3, rng.uniform(20.0, 80.0, 12)]
+    A0 = _oscillators(k, m, c)
+    n = A0.shape[0]
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    form = ModalForm(_system(Q.T @ A0 @ Q, rng.standard_normal((n, 2)),
+                             rng.standard_normal((3, n))))
+    assert form.ok and form.q == 0 and form._clusters
+    R = rng.standard_normal((n, 7)) + 1j * rng.standard_normal((n, 7))
+    Y = rng.standard_normal((n, 7)) + 1j * rng.standard_normal((n, 7))
+    ref = np.linalg.solve(form.Vx, R)
+    # V Y: the same sums in another order, n eps relative (measured ~1e-16); 1e-12 is wide.
+    # V⁻¹ R: cond(V) ~ 10 and the cluster couplings left below 1e-12 of their rows (see the
+    # test above): 1e-10 leaves a margin of 30
+    assert np.abs(form._right_times(Y) - form.Vx @ Y).max() < 1e-12 * np.abs(form.Vx @ Y).max()
+    assert np.abs(form._left_times_pairs(R) - ref).max() < 1e-10 * np.abs(ref).max()
+    assert not form._pair_bases()[-1]                  # Uᴴ's rows, V⁻¹ not formed
+    assert form.Wx.shape == (n, n)                     # V⁻¹ formed: its rows are used now
+    assert form._pair_bases()[-1]
+    assert np.abs(form._left_times_pairs(R) - ref).max() < 1e-10 * np.abs(ref).max()
+    stand = ModalForm(balanced(railrig.state_space(railrig.load_model(
+        "coach-hydraulic-stand"))))
+    assert stand.ok and stand.q == 2
+    r, N = len(stand.lam), stand.A.shape[0]
+    Rs = rng.standard_normal((N, 5)) + 1j * rng.standard_normal((N, 5))
+    Ys = rng.standard_normal((r, 5)) + 1j * rng.standard_normal((r, 5))
+    # the same sums in another order: n eps relative, measured 2e-15; 1e-12 is wide
+    want = stand.Wx @ Rs
+    assert np.abs(stand._left_times_pairs(Rs) - want).max() < 1e-12 * np.abs(want).max()
+    want = stand.Vx @ Ys
+    assert np.abs(stand._right_times(Ys) - want).max() < 1e-12 * np.abs(want).max()
+
+
 def test_distinct_eigenvalues_need_no_inverse():
     """Distinct eigenvalues: the rows of V⁻¹ are the scaled left vectors, no cluster and no
     inverse is formed, and κₖ = 1/|uₖᴴ vₖ| equals ‖wₖ‖‖vₖ‖ from an independent inverse."""
@@ -246,3 +288,42 @@ def test_trial_timing_gives_up_on_a_route_that_cannot_win():
     calls.clear()
     est = fr.time_per_frequency(setup, s, 10, give_up=np.inf)
     assert len(calls) == 1 + 3 * fr.TRIAL_REPEATS and np.isfinite(est)
+
+
+@pytest.mark.parametrize("name", ["coach-hydraulic-stand", "power-car-hydraulic-stand"])
+def test_hydraulic_stand_low_frequency_within_goal(name):
+    """The vehicles on the servo-hydraulic stand, 300 frequencies from 0.1 Hz: far below every
+    elastic mode the plain modal sum's error is flat in frequency (the eigenvector errors of
+    all modes, ``eps κₖ ‖cₒ‖ |wₖ bᵢ| / |s − λₖ|``, add up in channels such as the longitudinal
+    floor acceleration under a vertical actuator, 1e-3 of their peak there) at 1–3.5e-10 of
+    the output's largest |H| depending on the BLAS kernels.  The probe at 0.1 Hz must measure
+    that error in every channel (two random combinations of the 8 input columns saw 1.2e-10
+    where it was 3.4e-10), and the automatic route must meet the 1e-9 goal against dense LU
+    solves of the unbalanced system everywhere."""
+    sys_ = railrig.state_space(railrig.load_model(name))
+    f = np.linspace(0.1, 60.0, 300)
+    s = 2j * np.pi * f
+    ref = _dense(sys_, s)
+    scale = np.abs(ref).max(axis=(0, 2))                 # each output's largest |H|
+    frf = frequency_response(sys_, f)
+    assert frf.method.startswith("modal")
+    out = np.transpose(frf.values, (2, 0, 1)) - sys_.D[None] - s[:, None, None] * sys_.D1[None]
+    err = (np.abs(out - ref) / scale[None, :, None]).max(axis=(1, 2))
+    # the accuracy goal of the frequency response, 1e-9 of each output's largest |H| (the
+    # route refines wherever a probe changes by more than REFINE_TOL = 3e-10; measured at
+    # most 3.1e-10 on the four kernel sets, the dense reference itself within 5e-11)
+    assert err.max() <= 1e-9
+    # what a probe accepts is bounded by what it measured: the plain sum's error at a passing
+    # probe, relative to the output's largest |H|, is at most its probe error (measured
+    # against a yardstick no larger than that) plus the refined value's own error (~1e-12 of
+    # it against a refined dense solve; 2e-11 leaves a margin of 10 over the dense LU
+    # reference's rounding, 2–5e-12 at 0.1 Hz)
+    form, bal = fr.modal_form(sys_)
+    plain = form.evaluate(s)
+    form.evaluate_auto(s)
+    assert form.probes[0] == 0                           # 0.1 Hz is always probed
+    passing = form.probes[form.probe_errors <= fr.REFINE_TOL]
+    actual = (np.abs(plain[passing] - _dense(bal, s[passing], refine=True))
+              / np.abs(_dense(bal, s, refine=True)).max(axis=(0, 2))[None, :, None]).max(
+        axis=(1, 2))
+    assert np.all(actual <= form.probe_errors[np.isin(form.probes, passing)] + 2e-11)

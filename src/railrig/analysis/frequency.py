@@ -774,7 +774,7 @@ class ModalForm:
                 f = len(sc)
                 g = (1.0 / (sc[:, None] - self.lam[None, :])).T[:, :, None]   # (r, f, 1)
                 Y0 = (g * WB[:, None, :]).reshape(r, f * k)
-                X0 = self.Vx @ Y0                                             # (n, f·k)
+                X0 = self._right_times(Y0)                                    # (n, f·k)
                 H0 = self.CV @ Y0                                             # (p, f·k)
                 if q:
                     Mq = sc[:, None, None] * np.eye(q)[None] - self.T11[None]  # (f, q, q)
@@ -782,14 +782,104 @@ class ModalForm:
                     Z0 = Z0.transpose(1, 0, 2).reshape(q, f * k)
                     X0 += self.Sr @ Z0
                     H0 += self.Cr @ Z0
-                R = (np.broadcast_to(Bw[:, None, :], (n, f, k)).reshape(n, f * k)
-                     - np.repeat(sc, k)[None, :] * X0 + A @ X0)
-                dH = self.CV @ (self._left_times(R).reshape(r, f, k) * g).reshape(r, f * k)
+                # A X₀ for the real A as a real product with the (re, im) columns of X₀ side
+                # by side: a complex X₀ would make A complex (a copy of A per chunk) and the
+                # product complex
+                X0 = np.ascontiguousarray(X0)
+                R = (A @ X0.view(np.float64)).view(complex)
+                R -= np.repeat(sc, k)[None, :] * X0
+                R.reshape(n, f, k)[...] += Bw[:, None, :]
+                dH = self.CV @ (self._left_times_pairs(R).reshape(r, f, k) * g).reshape(
+                    r, f * k)
                 if q:
                     SR = (self.Sinv_r @ R).reshape(q, f, k).transpose(1, 0, 2)
                     Y = np.linalg.solve(Mq, SR).transpose(1, 0, 2).reshape(q, f * k)
                     dH += self.Cr @ Y
                 out[a:a + f] = (H0 + dH).reshape(p, f, k).transpose(1, 0, 2)
+        return out
+
+    def _pair_bases(self):
+        """Real bases of the eigenvector factors for the products of the refinement step, or
+        ``None`` unless the eigenvalues come in adjacent conjugate pairs (LAPACK's order).
+
+        The columns of ``V`` and the rows of ``Uᴴ`` (or of ``V⁻¹`` when it is formed) of a
+        conjugate pair are conjugate, so a product with a complex matrix needs only the real
+        and imaginary parts of the first member: ``v y₁ + v̄ y₂ = (Re v)(y₁ + y₂) + (Im v)
+        i(y₁ − y₂)`` and ``w R = a + i b``, ``w̄ R = a − i b`` with ``a = (Re w) R``, ``b =
+        (Im w) R`` — one real product (4 real operations per entry) instead of a complex one
+        (8), half the flops of the two n × n products of every refined frequency and column.
+
+        Returns ``(first, second, real, Qv, Ql, formed)``: the indices of the first and
+        second members of the pairs and of the real eigenvalues, ``Qv`` (n, r) and ``Ql``
+        (r, n) real, and whether ``Ql`` is of the formed ``V⁻¹`` (else of ``Uᴴ``)."""
+        formed = hasattr(self, "_Wx")
+        cached = getattr(self, "_pair_basis_cache", False)
+        if cached is not False and (cached is None or cached[-1] == formed):
+            return cached
+        lam = self.lam
+        first = np.flatnonzero(lam.imag > 0)
+        second = first + 1
+        real = np.flatnonzero(lam.imag == 0)
+        if (2 * len(first) + len(real) != len(lam)
+                or (len(first) and (second[-1] >= len(lam)
+                                    or not np.array_equal(lam[second], lam[first].conj())))):
+            self._pair_basis_cache = None
+            return None
+        nf = len(first)
+
+        def columns(V, sign):
+            # (n, r) real: Re of the first members, sign × Im of them, the real ones
+            Q = np.empty((V.shape[0], V.shape[1]))
+            Q[:, :nf] = V.real[:, first]
+            Q[:, nf:2 * nf] = V.imag[:, first]
+            if sign < 0:
+                Q[:, nf:2 * nf] *= -1.0
+            Q[:, 2 * nf:] = V.real[:, real]
+            return Q
+
+        Qv = columns(self.Vx, 1.0)
+        # the rows of Uᴴ are the conjugated columns of U: Ql = (columns of U, Im negated)ᵀ,
+        # kept as the transposed view of a C-ordered array (BLAS takes it as it is)
+        Ql = columns(self._Wx.T, 1.0).T if formed else columns(self._VL, -1.0).T
+        self._pair_basis_cache = (first, second, real, Qv, Ql, formed)
+        return self._pair_basis_cache
+
+    def _right_times(self, Y: np.ndarray) -> np.ndarray:
+        """``V Y`` for a complex Y (r, N) of the diagonal part (:meth:`_pair_bases`)."""
+        bases = self._pair_bases()
+        if bases is None:
+            return self.Vx @ Y
+        first, second, real, Qv, _, _ = bases
+        coef = np.empty(Y.shape, dtype=complex)
+        nf = len(first)
+        np.add(Y[first], Y[second], out=coef[:nf])
+        coef[nf:2 * nf] = 1j * (Y[first] - Y[second])
+        coef[2 * nf:] = Y[real]
+        out = np.empty((Qv.shape[0], Y.shape[1]), dtype=complex)
+        np.matmul(Qv, coef.view(np.float64), out=out.view(np.float64))
+        return out
+
+    def _left_times_pairs(self, R: np.ndarray) -> np.ndarray:
+        """``V⁻¹ R`` for a complex R (n, N) as :meth:`_left_times` (no refinement), its n × n
+        product over the real bases of :meth:`_pair_bases`."""
+        bases = self._pair_bases()
+        if bases is None:
+            return self._left_times(R)
+        first, second, real, _, Ql, formed = bases
+        Rc = np.ascontiguousarray(R, dtype=complex)
+        P = np.empty((Ql.shape[0], Rc.shape[1]), dtype=complex)
+        np.matmul(Ql, Rc.view(np.float64), out=P.view(np.float64))
+        nf = len(first)
+        UR = np.empty_like(P)
+        a, b = P[:nf], 1j * P[nf:2 * nf]
+        UR[first] = a + b
+        UR[second] = a - b
+        UR[real] = P[2 * nf:]
+        if formed:
+            return UR                                                  # V⁻¹ R itself
+        out = UR / self._dots[:, None]
+        for J, Ginv in self._clusters:
+            out[J] = Ginv @ UR[J]
         return out
 
     def _mode_errors(self) -> np.ndarray:
@@ -840,6 +930,27 @@ class ModalForm:
         scale[~(scale > 0)] = 1.0
         return scale
 
+    def _yardsticks(self, s: np.ndarray, h: np.ndarray, hp: np.ndarray) -> np.ndarray:
+        """(p, m): what the error of each channel at the probes is measured against.
+
+        ``Mₒᵢ`` is the largest |H| of channel (o, i) over the plain sum ``h`` (F, p, m) and the
+        refined probes ``hp``, ``Sₒ`` the output's scale (:meth:`_scales`: its largest |H|,
+        or the noise floor of an output zero to rounding) and ``cᵢ = maxₒ Mₒᵢ`` the size of
+        input column i.  The yardstick is ``min(Sₒ, cᵢ maxⱼ Mₒⱼ/cⱼ)``: never above the
+        output's largest |H| (the accuracy goal is relative to it, so an accepted probe is
+        within ``REFINE_TOL`` of it in every channel), and for an input of a smaller unit
+        (a small ``cᵢ``) as much smaller, so that an error confined to its channels is seen
+        as well.  Outputs judged on the noise floor keep it."""
+        M = np.maximum(np.abs(h).max(axis=0), np.abs(hp).max(axis=0))          # (p, m)
+        scale = self._scales(s, M[None])                                         # (p,)
+        col = M.max(axis=0)
+        col[~(col > 0)] = 1.0
+        yard = np.minimum(scale[:, None], col[None, :] * (M / col[None, :]).max(
+            axis=1, keepdims=True))
+        floor = ~(M.max(axis=1) >= scale)
+        yard[floor] = scale[floor, None]
+        return np.where(yard > 0, yard, scale[:, None])
+
     def rounding_bound(self, s: np.ndarray, scale: np.ndarray) -> np.ndarray:
         """A-priori bound of the rounding error of the plain modal sum at ``s`` (f,), the
         largest over outputs relative to ``scale`` (p,): the eigenvalue errors
@@ -870,12 +981,13 @@ class ModalForm:
         the 1/|s − λ| growth stays above the tolerance (1.5 times it, for safety), a failing
         spread probe the whole grid.
 
-        With more than two inputs the probes refine two fixed pseudo-random combinations of
-        the input columns, each column first scaled by its largest |H| so that inputs of
-        different units weigh alike: an error in any one channel shows in both combinations
-        (with probability one), at a quarter of the cost for the coach's 8 inputs."""
+        The probes refine every input column, and each channel's change is measured against
+        its yardstick (:meth:`_yardsticks`: at most the output's largest |H|, smaller for an
+        input of a smaller unit), so a probe that passes bounds the plain sum's error there in
+        every channel by ``REFINE_TOL`` of the output's largest |H| (plus the refined value's
+        own error, ~1e-12 of it on the stands)."""
         h = self.evaluate(s)
-        F, m = len(s), self.B.shape[1]
+        F = len(s)
         spread = np.unique(np.linspace(0, F - 1, min(F, 16)).astype(int))
         # lightly damped poles (ζ < 0.05: elsewhere |s − λ| ≥ |Re λ| bounds the growth by 20)
         # within the span of the grid
@@ -895,25 +1007,17 @@ class ModalForm:
         probe = np.unique(np.concatenate(
             [always, [k for k in candidates.tolist() if bound[k] > REFINE_TOL]])).astype(int)
         self.probes = probe        # the probed grid indices of the last call (for inspection)
-        h0 = h[probe]                                                   # (f, p, m)
-        # scales from the probes (the pole probes sit on the resonance peaks; a pass over
-        # the whole result measured ~1 ms a pass on the coach)
-        w = None
-        if m > 2:
-            col = np.abs(h0).max(axis=(0, 1))
-            col[~(col > 0)] = 1.0
-            w = np.random.default_rng(20261212).standard_normal((m, 2)) / col[:, None]
-            hp = self.evaluate_refined(s[probe], w)
-            h0 = h0 @ w
-        else:
-            hp = self.evaluate_refined(s[probe])
+        # every input column refined at the probes: a random combination of the columns
+        # (formerly two for more than two inputs, at a quarter of the cost for the coach's 8)
+        # does not bound the error of each channel — the errors of the columns may cancel in
+        # it, and relative to the combination's own largest |H| (the channels of an output
+        # added up) it understated the error of the power car on the servo-hydraulic stand at
+        # 0.1 Hz by 2.8× (1.2e-10 seen, 3.4e-10 of the output's largest |H| in fact)
+        hp = self.evaluate_refined(s[probe])
         if not np.all(np.isfinite(hp)):
             return self.evaluate_refined(s), True
-        # each output relative to its largest |H| over the whole grid (the plain sum; the
-        # probes alone can miss the resonance peaks) and at the probes
-        whole = h if w is None else _combine(h, w)
-        scale = self._scales(s[probe], np.concatenate([whole, hp]), w)[None, :, None]
-        err = np.max(np.abs(hp - h0) / scale, axis=(1, 2))             # per probe
+        err = np.max(np.abs(hp - h[probe]) / self._yardsticks(s[probe], h, hp)[None],
+                     axis=(1, 2))                                      # per probe
         self.probe_errors = err
         failing = probe[err > REFINE_TOL]
         if not len(failing):
@@ -947,16 +1051,6 @@ def _nearest(s: np.ndarray, lam: np.ndarray) -> np.ndarray:
         # the first of two equally near points, as argmin would take
         return np.where(np.abs(w[hi] - b) < np.abs(w[lo] - b), hi, lo)
     return np.argmin(np.abs(s[None, :] - lam[:, None]), axis=1)
-
-
-def _combine(h: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``h @ w`` for h (F, p, m) and w (m, k): one product per output over all frequencies
-    when h is the (output, input, frequency) layout viewed as (F, p, m) — as the modal sum
-    returns it — instead of F small products (measured 3.5× faster on the coach)."""
-    hp = np.transpose(h, (1, 2, 0))
-    if not hp.flags.c_contiguous:
-        return h @ w
-    return np.transpose(np.matmul(w.T[None], hp), (2, 0, 1))
 
 
 def _h_modal(sys_: StateSpace, s: np.ndarray, form: ModalForm | None = None) -> np.ndarray:
