@@ -3,11 +3,11 @@ elements, 4 force inputs, 6 acceleration outputs, 2 000 frequencies 0.1–60 Hz)
 automatic frequency response and modal_analysis against the bound they cannot beat, one
 ``numpy.linalg.eig`` (eigenvalues and right vectors) plus the GEMM of the modal sum
 ``(C V) diag(1/(s − λ)) (V⁻¹ B)`` over all frequencies, and against python-control + slycot.
-The geev call with left and right vectors is timed as well (what the frequency response makes),
-and geev with right vectors only plus the left vectors derived from them for the companion form
-of symmetric M, C, K (railrig.equations.companion; what modal_analysis makes); and each route
-the other way (frequency_response with the derivation switched on, modal_analysis with it
-switched off), interleaved with the rest, with the per-round ratios of the pairs.
+The geev call with left and right vectors is timed as well, and geev with right vectors only
+plus the left vectors derived from them for the companion form of symmetric M, C, K
+(railrig.equations.companion; what frequency_response and modal_analysis make when A is that
+form); and each route the other way (with geev's own left vectors), interleaved with the rest,
+with the per-round ratios of the pairs.
 
 Medians of ``--repeat`` runs (default 3), every measurement interleaved with the others so
 that a change of the machine's load affects all alike; the load average is printed.
@@ -74,8 +74,8 @@ def main() -> None:
     print(f"  state matrix in plain companion form of symmetric M, C, K: {companion is not None}")
     derived = companion.with_scale(scale) if companion is not None else None
 
-    def frf_derived():
-        with mock.patch.object(fr, "DERIVE_LEFT_VECTORS", True):
+    def frf_geev_left():
+        with mock.patch.object(fr, "DERIVE_LEFT_VECTORS", False):
             return frequency_response(sys_, f)
 
     def modal_both_sets():
@@ -87,7 +87,7 @@ def main() -> None:
             "geev right vectors + derived left": lambda: eig_left_right(Ab, derived),
             "eig + solve + GEMM (bound)": bound,
             "railrig frequency_response (auto)": lambda: frequency_response(sys_, f),
-            "the same, left vectors derived": frf_derived,
+            "the same, geev's left vectors": frf_geev_left,
             "railrig modal_analysis": lambda: modal_analysis(sys_),
             "modal_analysis, geev left vectors": modal_both_sets,
             "python-control frequency_response": lambda: ct.frequency_response(2 * np.pi * f)}
@@ -127,14 +127,15 @@ def main() -> None:
     best = {k: float(np.min(v)) for k, v in times.items()}
     geev = best["geev with left and right vectors"]
     geev_r = best["geev right vectors + derived left"]
-    print(f"  shortest runs: frequency_response {best['railrig frequency_response (auto)']:.3f} s"
-          f" ({best['railrig frequency_response (auto)'] - geev:.3f} s besides geev both), with "
-          f"derived left vectors {best['the same, left vectors derived']:.3f} s "
-          f"({best['the same, left vectors derived'] - geev_r:.3f} s besides geev right + "
-          f"derived left); modal_analysis {best['railrig modal_analysis'] - geev_r:.3f} s "
+    auto = best["railrig frequency_response (auto)"]
+    geev_left = best["the same, geev's left vectors"]
+    print(f"  shortest runs: frequency_response {auto:.3f} s ({auto - geev_r:.3f} s besides geev "
+          f"right + derived left; left vectors are derived where A is the companion form), "
+          f"with geev's left vectors {geev_left:.3f} s ({geev_left - geev:.3f} s besides geev "
+          f"both); modal_analysis {best['railrig modal_analysis'] - geev_r:.3f} s "
           f"besides geev right + derived left")
     for new, old in (("geev right vectors + derived left", "geev with left and right vectors"),
-                     ("the same, left vectors derived", "railrig frequency_response (auto)"),
+                     ("railrig frequency_response (auto)", "the same, geev's left vectors"),
                      ("railrig modal_analysis", "modal_analysis, geev left vectors")):
         wall = np.array(times[new]) / np.array(times[old])
         proc = np.array(cpu[new]) / np.array(cpu[old])
