@@ -55,18 +55,25 @@ def _dense(sys_, s, refine=False):
     return np.stack(out)
 
 
+def _triple_in_random_basis(rng):
+    """Three identical oscillators (100 kg, 4e4 N/m, 50 N s/m) among twelve random ones: their
+    masses, state matrix, and a random orthogonal basis to hide the block structure in."""
+    k = np.r_[[4.0e4] * 3, rng.uniform(1e4, 1e5, 12)]
+    m = np.r_[[100.0] * 3, rng.uniform(50.0, 150.0, 12)]
+    c = np.r_[[50.0] * 3, rng.uniform(20.0, 80.0, 12)]
+    A0 = _oscillators(k, m, c)
+    Q, _ = np.linalg.qr(rng.standard_normal((A0.shape[0],) * 2))
+    return m, A0, Q
+
+
 def test_left_vectors_of_repeated_eigenvalues_inverted_by_cluster():
     """Three identical oscillators (every eigenvalue triple) among twelve distinct ones, in a
     random orthogonal basis: LAPACK's left and right vectors are not biorthogonal inside the
     triple eigenspaces; the form must invert those clusters (and only them), and its V⁻¹ must
     be the inverse of V (reference: numpy.linalg.inv)."""
     rng = np.random.default_rng(41)
-    k = np.r_[[4.0e4] * 3, rng.uniform(1e4, 1e5, 12)]
-    m = np.r_[[100.0] * 3, rng.uniform(50.0, 150.0, 12)]
-    c = np.r_[[50.0] * 3, rng.uniform(20.0, 80.0, 12)]
-    A0 = _oscillators(k, m, c)
+    m, A0, Q = _triple_in_random_basis(rng)
     n = A0.shape[0]
-    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
     B0 = np.zeros((n, 2))
     B0[1::2, 0] = 1.0 / m
     B0[1::2, 1] = rng.standard_normal(len(m)) / m
@@ -105,12 +112,8 @@ def test_refinement_products_over_real_pair_bases():
     with V⁻¹ formed; and on the coach on the servo-hydraulic stand (a split-off block, V⁻¹ of
     the diagonal part formed) against the complex product with it."""
     rng = np.random.default_rng(44)
-    k = np.r_[[4.0e4] * 3, rng.uniform(1e4, 1e5, 12)]
-    m = np.r_[[100.0] * 3, rng.uniform(50.0, 150.0, 12)]
-    c = np.r_[[50.0] * 3, rng.uniform(20.0, 80.0, 12)]
-    A0 = _oscillators(k, m, c)
+    m, A0, Q = _triple_in_random_basis(rng)
     n = A0.shape[0]
-    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
     form = ModalForm(_system(Q.T @ A0 @ Q, rng.standard_normal((n, 2)),
                              rng.standard_normal((3, n))))
     assert form.ok and form.q == 0 and form._clusters
