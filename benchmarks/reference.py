@@ -1,6 +1,6 @@
 """Benchmark-only references and machine set-up for the time-response comparisons.
 
-``extended_precision_foh``
+``extended_precision_foh``  (from ``tests/oracles.py``, the same oracle as the tests use)
     The exact first-order-hold recursion ``x_{k+1} = Φ x_k + Γ0 u_k + Γ1 (u_{k+1} − u_k)``,
     ``y_k = C x_k + D u_k`` evaluated in ``numpy.longdouble`` (64-bit significand on x86-64):
     the Van Loan block exponential ``expm([[A h, B h, 0], [0, 0, I], [0, 0, 0]])`` of the
@@ -28,10 +28,12 @@ import os
 import resource
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from railrig.analysis.numerics import balanced
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from oracles import extended_precision_foh  # noqa: E402,F401  (re-exported for the benchmarks)
 
 
 class Clock:
@@ -50,36 +52,6 @@ class Clock:
 
     def __str__(self):
         return f"wall {self.wall:6.2f} s, user {self.user:6.2f} s, system {self.system:5.2f} s"
-
-
-def extended_precision_foh(sys_, U: np.ndarray, h: float) -> np.ndarray:
-    """Outputs (steps, p) of the exact FOH recursion in extended precision (see the module)."""
-    ld = np.longdouble
-    bal = balanced(sys_)
-    n, m = bal.B.shape
-    blk = np.zeros((n + 2 * m, n + 2 * m), dtype=ld)
-    blk[:n, :n] = bal.A.astype(ld) * ld(h)
-    blk[:n, n:n + m] = bal.B.astype(ld) * ld(h)
-    blk[n:n + m, n + m:] = np.eye(m, dtype=ld)
-    squarings = max(0, int(np.ceil(np.log2(float(np.abs(blk).sum(axis=0).max()) / 0.25))))
-    X = blk / ld(2.0) ** squarings
-    E = np.eye(n + 2 * m, dtype=ld)
-    term = E.copy()
-    for k in range(1, 25):          # remainder ≤ (1/4)^25 / 25! ≈ 1e-40: far below 1e-19
-        term = term @ X / ld(k)
-        E = E + term
-    for _ in range(squarings):
-        E = E @ E
-    Phi, G0, G1 = E[:n, :n], E[:n, n:n + m], E[:n, n + m:]
-    U = np.asarray(U).astype(ld)
-    C, D = bal.C.astype(ld), bal.D.astype(ld)
-    x = np.zeros(n, dtype=ld)
-    Y = np.empty((len(U), C.shape[0]), dtype=ld)
-    for k in range(len(U)):
-        Y[k] = C @ x + D @ U[k]
-        if k + 1 < len(U):
-            x = Phi @ x + G0 @ U[k] + G1 @ (U[k + 1] - U[k])
-    return Y.astype(float)
 
 
 def relative_error(Y: np.ndarray, ref: np.ndarray) -> float:

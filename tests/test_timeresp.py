@@ -18,6 +18,7 @@ import scipy.signal as sps
 
 import gallery
 import railrig
+from oracles import extended_precision_foh
 from railrig.analysis.signals import Chirp, Impulse, Ramp, Sampled, Sine, Step
 from railrig.analysis.timeresp import (
     discretize,
@@ -311,42 +312,6 @@ def test_free_bodies_three_rigid_pairs_against_lsim():
     assert err.max() < 1e-9
 
 
-def _extended_precision_foh(sys_, U, h):
-    """Outputs of the exact FOH recursion computed independently in extended precision
-    (numpy.longdouble, 64-bit significand on x86-64): the Van Loan block exponential of the
-    balanced realisation (an exact similarity by powers of two) by a 24-term Taylor series
-    after scaling to 1-norm ≤ 1/4 and squaring back, then the state recursion and
-    ``y = C x + D u``.  Neither the eigendecomposition nor scipy's expm is used."""
-    from railrig.analysis.numerics import balanced
-
-    ld = np.longdouble
-    bal = balanced(sys_)
-    n, m = bal.B.shape
-    blk = np.zeros((n + 2 * m, n + 2 * m), dtype=ld)
-    blk[:n, :n] = bal.A.astype(ld) * ld(h)
-    blk[:n, n:n + m] = bal.B.astype(ld) * ld(h)
-    blk[n:n + m, n + m:] = np.eye(m, dtype=ld)
-    squarings = max(0, int(np.ceil(np.log2(float(np.abs(blk).sum(axis=0).max()) / 0.25))))
-    X = blk / ld(2.0) ** squarings
-    E = np.eye(n + 2 * m, dtype=ld)
-    term = E.copy()
-    for k in range(1, 25):          # remainder ≤ (1/4)^25 / 25! ≈ 1e-40: far below 1e-19
-        term = term @ X / ld(k)
-        E = E + term
-    for _ in range(squarings):
-        E = E @ E
-    Phi, G0, G1 = E[:n, :n], E[:n, n:n + m], E[:n, n + m:]
-    U = np.asarray(U).astype(ld)
-    C, D = bal.C.astype(ld), bal.D.astype(ld)
-    x = np.zeros(n, dtype=ld)
-    Y = np.empty((len(U), C.shape[0]), dtype=ld)
-    for k in range(len(U)):
-        Y[k] = C @ x + D @ U[k]
-        if k + 1 < len(U):
-            x = Phi @ x + G0 @ U[k] + G1 @ (U[k + 1] - U[k])
-    return Y.astype(float)
-
-
 @pytest.mark.skipif(np.finfo(np.longdouble).eps > 1e-18,
                     reason="needs an extended-precision numpy.longdouble (x86-64)")
 def test_hydraulic_stand_against_extended_precision_reference():
@@ -359,7 +324,7 @@ def test_hydraulic_stand_against_extended_precision_reference():
     rng = np.random.default_rng(3)
     U = np.column_stack([np.sin(2 * np.pi * (0.5 + 10 * rng.random()) * t + rng.random())
                          for _ in sys_.inputs])
-    ref = _extended_precision_foh(sys_, U, 1e-3)
+    ref = extended_precision_foh(sys_, U, 1e-3)
     r = simulate(sys_, t, {name: U[:, j] for j, name in enumerate(sys_.inputs)})
     ours = np.column_stack([r[o] for o in sys_.outputs])
     units = list(sys_.output_units)
