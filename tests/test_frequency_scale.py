@@ -263,7 +263,12 @@ def test_route_choice_times_close_routes_and_runs_the_cheapest(extra):
         assert choice.estimates["banded"] < np.inf
         assert "timed at 3 frequencies" in choice.reason
     else:
-        assert choice.estimates["banded"] == np.inf and "half-bandwidth" in choice.reason
+        # either reordered (half-bandwidth above BAND_MAX) or ruled out before the reordering
+        # by the lower bounds of the per-frequency routes, at 3× the best dense route or more
+        best_dense = min(choice.estimates["modal"], choice.estimates["schur"])
+        assert ((choice.estimates["banded"] == np.inf and "half-bandwidth" in choice.reason)
+                or ("ruled out by lower bounds" in choice.reason
+                    and choice.estimates["banded"] >= 3.0 * best_dense))
         assert choice.method == "modal"
     frf = frequency_response(sys_, f)
     assert frf.attrs["route_reason"].startswith("cheapest estimated route")
@@ -272,6 +277,87 @@ def test_route_choice_times_close_routes_and_runs_the_cheapest(extra):
     scale = np.abs(ref).max(axis=(1, 2), keepdims=True)
     # the accuracy target of every route: 1e-9 relative to each output's largest |H|
     assert (np.abs(frf.values[:, :, sub] - ref) / scale).max() < 1e-9
+
+
+def _bandwidth_and_envelope(P, order):
+    """Half-bandwidth and envelope Σᵢ wᵢ² of the symmetric boolean pattern P in ``order``,
+    by their definitions (row by row)."""
+    Q = P[np.ix_(order, order)]
+    n = len(order)
+    half, env = 0, 0.0
+    for i in range(n):
+        cols = np.flatnonzero(Q[i])
+        if len(cols):
+            half = max(half, int(np.max(np.abs(cols - i))))
+        first = min(int(cols.min()) if len(cols) else i, i)
+        env += float(i - first + 1) ** 2
+    return half, env
+
+
+def test_pattern_bounds_hold_for_every_ordering():
+    """The lower bounds of the half-bandwidth and envelope hold for every ordering: checked
+    exhaustively against all 5 040 orderings of random 7-node patterns (the bounds are
+    minima over no ordering, so the smallest over all orderings must not be below them), and
+    against the reverse Cuthill–McKee ordering of larger random patterns; exact for a path
+    (tridiagonal: half-bandwidth 1, envelope 1 + 4(n − 1) against (2n − 1)²/n)."""
+    import itertools
+
+    rng = np.random.default_rng(71)
+    for _ in range(4):
+        P = rng.random((7, 7)) < 0.35
+        P = P | P.T
+        np.fill_diagonal(P, True)
+        half, env = fr.pattern_bounds(P.astype(float))
+        sizes = [_bandwidth_and_envelope(P, np.array(o))
+                 for o in itertools.permutations(range(7))]
+        assert min(h for h, _ in sizes) >= half
+        assert min(e for _, e in sizes) >= env
+    for density in (0.01, 0.05, 0.2):
+        P = rng.random((120, 120)) < density
+        A = np.where(P | P.T, rng.standard_normal((120, 120)), 0.0)
+        half, env = fr.pattern_bounds(A)
+        st = fr.structure(A)
+        assert st.lower >= half and st.upper >= half and st.envelope >= env
+        import scipy.sparse as sp
+
+        assert fr.pattern_bounds(sp.csr_matrix(A)) == (half, env)
+    n = 50
+    path = np.eye(n) + np.eye(n, k=1) + np.eye(n, k=-1)
+    half, env = fr.pattern_bounds(path)
+    assert half == 1
+    # (n + E)²/n with E = n − 1 edges, below the envelope 4n − 3 of the natural order by 1 − 1/n
+    assert env == pytest.approx((2 * n - 1) ** 2 / n, rel=1e-15)  # rounding of one division
+    assert _bandwidth_and_envelope(path > 0, np.arange(n)) == (1, 4 * n - 3)
+
+
+def test_route_choice_skips_the_reordering_only_where_it_cannot_change_the_choice(monkeypatch):
+    """On the chain with 400 random couplings the lower bounds of the per-frequency routes
+    rule them out: no reordering is computed (and the reason says so); the route is the one
+    the full estimate (reordering, and timing where close) picks."""
+    sys_ = _coupled_chain(150, np.random.default_rng(444), 400)
+    f = np.linspace(0.5, 40.0, 2000)
+    calls = []
+    original = fr.structure
+    monkeypatch.setattr(fr, "structure", lambda A: calls.append(1) or original(A))
+    quick = route_costs(sys_, len(f), s=2j * np.pi * f)
+    assert not calls and "ruled out by lower bounds" in quick.reason
+    monkeypatch.setattr(fr, "pattern_bounds", lambda A: (0, 0.0))    # no bound: full estimate
+    full = route_costs(sys_, len(f), s=2j * np.pi * f)
+    assert calls and "ruled out" not in full.reason
+    assert quick.method == full.method == "modal"
+    for key in ("banded", "sparse"):
+        assert quick.estimates[key] <= full.estimates[key]      # lower bounds of the estimates
+    # a plain chain (600 frequencies, as above) is not ruled out: it is reordered and the
+    # banded route timed
+    chain = _coupled_chain(150, np.random.default_rng(445), 0)
+    calls.clear()
+    monkeypatch.setattr(fr, "pattern_bounds", original_bounds)
+    f = np.linspace(0.5, 40.0, 600)
+    choice = route_costs(chain, len(f), s=2j * np.pi * f)
+    assert calls and "ruled out" not in choice.reason and "timed" in choice.reason
+
+
+original_bounds = fr.pattern_bounds
 
 
 def test_trial_timing_gives_up_on_a_route_that_cannot_win():

@@ -86,6 +86,7 @@ __all__ = [
     "Structure",
     "route_costs",
     "structure",
+    "pattern_bounds",
     "eig_left_right",
     "modal_form",
     "gemm_rate",
@@ -1171,6 +1172,10 @@ def route_costs(sys_: StateSpace, n_frequencies: int, *,
     solve for the right-hand sides and the output product, as it runs — and its one-off set-up
     + F × the cost per frequency replaces the estimate (the operation counts ignore pivoting,
     cache and loop costs: on a 1 020-state train they were 2–10× below the measured times).
+    Before the reordering, lower bounds of the banded and sparse estimates valid for every
+    ordering (:func:`pattern_bounds`, O(n²) from the pattern) are compared with
+    3× the best dense route: when both exceed it, neither route could be timed nor chosen,
+    the reordering is skipped, the bounds stand in the estimates and the reason says so.
 
     Accuracy conditions are checked when a route runs: the modal route falls back to the
     Schur route when its eigenvectors cannot be split into a well-conditioned diagonal part
@@ -1185,7 +1190,26 @@ def route_costs(sys_: StateSpace, n_frequencies: int, *,
            "schur": (SCHUR_FLOPS * n ** 3 + SCHUR_STEP_FLOPS * n * n * k * F) / rate + 1e-3,
            "banded": np.inf, "sparse": np.inf}
     notes = []
-    if n >= 16:
+    from .largescale import dense_bytes, memory_limit
+
+    limit = memory_limit()
+    if dense_bytes(n) > limit:
+        # the modal and Schur routes hold dense n × n factors: not an option beyond the limit
+        est["modal"] = est["schur"] = np.inf
+        notes.append(f"dense routes need {dense_bytes(n) / 2**30:.1f} GiB, more than the "
+                     f"memory limit {limit / 2**30:.1f} GiB")
+    best_dense = min(est["modal"], est["schur"])
+    lower = _per_frequency_lower_bounds(sys_.A, F, k, rate) if n >= 16 else None
+    if lower is not None and min(lower.values()) >= 3.0 * best_dense:
+        # neither per-frequency route could be timed (that needs an estimate within 3× of the
+        # dense routes) nor win: the reordering that would refine their estimates is skipped
+        est.update(lower)
+        notes.append("banded and sparse LU ruled out by lower bounds of their cost for any "
+                     "ordering (half-bandwidth ≥ half the largest row degree, envelope ≥ "
+                     "(n + edges)²/n), no reordering computed")
+        if not np.isfinite(lower["banded"]):
+            notes.append(f"half-bandwidth > {BAND_MAX}")
+    elif n >= 16:
         st = structure(sys_.A)
         kl, ku = st.lower, st.upper
         if max(kl, ku) <= BAND_MAX:
@@ -1194,7 +1218,6 @@ def route_costs(sys_: StateSpace, n_frequencies: int, *,
         else:
             notes.append(f"half-bandwidth after RCM {max(kl, ku)} > {BAND_MAX}")
         est["sparse"] = F * (SPARSE_STEP_FLOPS * 8.0 * st.envelope / rate + SPLU_OVERHEAD_S)
-        best_dense = min(est["modal"], est["schur"])
         if trial and F > TRIAL_FREQUENCIES:
             s_trial = _trial_frequencies(sys_, s)
             timed = []
@@ -1207,23 +1230,61 @@ def route_costs(sys_: StateSpace, n_frequencies: int, *,
                 notes.append(f"{' and '.join(timed)} timed at {len(s_trial)} frequencies")
     else:
         notes.append("fewer than 16 states: dense routes")
-    from .largescale import dense_bytes, memory_limit
+    if not any(np.isfinite(v) for v in est.values()):
+        from .largescale import check_dense_fits
 
-    limit = memory_limit()
-    if dense_bytes(n) > limit:
-        # the modal and Schur routes hold dense n × n factors: not an option beyond the limit
-        est["modal"] = est["schur"] = np.inf
-        notes.append(f"dense routes need {dense_bytes(n) / 2**30:.1f} GiB, more than the "
-                     f"memory limit {limit / 2**30:.1f} GiB")
-        if not any(np.isfinite(v) for v in est.values()):
-            from .largescale import check_dense_fits
-
-            check_dense_fits(n, "the frequency response (modal or Schur route)")
+        check_dense_fits(n, "the frequency response (modal or Schur route)")
     method = min(est, key=est.get)
     why = f"cheapest estimated route ({RouteChoice(method, '', est).describe()})"
     if notes:
         why += "; " + "; ".join(notes)
     return RouteChoice(method, why, est)
+
+
+def pattern_bounds(A) -> tuple[int, float]:
+    """Lower bounds, valid for every ordering of the states, of the half-bandwidth and of the
+    envelope ``Σᵢ wᵢ²`` (:class:`Structure`) of the symmetric pattern of ``A`` (dense or
+    scipy.sparse), from the pattern alone: O(n²) on a dense A, no reordering.
+
+    A row with ``d`` off-diagonal neighbours in the symmetric pattern has them in ``d``
+    distinct columns other than its own, so one of them is at least ``⌈d/2⌉`` away: the
+    half-bandwidth of any ordering is at least ``⌈d_max/2⌉``.  The envelope width ``wᵢ`` of
+    row i is at least one plus the number of its neighbours ordered before it, and each of the
+    ``E`` edges is counted so in exactly one of its two rows, so ``Σ wᵢ ≥ n + E`` and, by the
+    Cauchy–Schwarz inequality, ``Σ wᵢ² ≥ (n + E)²/n``.
+
+    Returns ``(half_bandwidth, envelope)``."""
+    import scipy.sparse as sp
+
+    if sp.issparse(A):
+        P = (abs(A) + abs(A).T).tocsr()
+        P.setdiag(0)
+        P.eliminate_zeros()
+        degree = np.diff(P.indptr)
+    else:
+        nz = np.asarray(A) != 0
+        P = nz | nz.T
+        np.fill_diagonal(P, False)
+        degree = np.count_nonzero(P, axis=1)
+    n = len(degree)
+    if n == 0:
+        return 0, 0.0
+    edges = float(degree.sum()) / 2.0
+    return int(-(-int(degree.max()) // 2)), (n + edges) ** 2 / n
+
+
+def _per_frequency_lower_bounds(A, n_frequencies: int, k: int,
+                                rate: float) -> dict[str, float]:
+    """Lower bounds of the banded and sparse estimates of :func:`route_costs` for every
+    ordering (:func:`pattern_bounds`: both estimates grow with the half-bandwidth and the
+    envelope, ``lower = upper`` for the symmetric pattern); ``inf`` for the banded route when
+    the half-bandwidth exceeds ``BAND_MAX`` in any ordering."""
+    half, envelope = pattern_bounds(A)
+    n, F = A.shape[0], n_frequencies
+    banded = (F * (BAND_STEP_FLOPS * n * (3 * half + 1) * (half + 1 + k) / rate
+                   + STEP_OVERHEAD_S) if half <= BAND_MAX else np.inf)
+    return {"banded": banded,
+            "sparse": F * (SPARSE_STEP_FLOPS * 8.0 * envelope / rate + SPLU_OVERHEAD_S)}
 
 
 #: Frequencies at which a per-frequency route is timed by the automatic choice
