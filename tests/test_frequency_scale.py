@@ -142,6 +142,60 @@ def test_refinement_products_over_real_pair_bases():
     assert np.abs(stand._right_times(Ys) - want).max() < 1e-12 * np.abs(want).max()
 
 
+def test_products_over_geev_packed_vectors():
+    """The modal route keeps geev's eigenvectors in LAPACK's real packing and takes every
+    product over the packed real columns; references: the complex U and V expanded from the
+    packing (railrig.equations.companion.eig_left_right, checked against A itself here:
+    ``A V = V Λ``, ``Uᴴ A = Λ Uᴴ``) multiplied as complex matrices.  On a matrix with
+    conjugate pairs and real eigenvalues interleaved, a plain frequency response forms
+    neither complex U nor V."""
+    rng = np.random.default_rng(81)
+    sys_ = _coupled_chain(40, rng, 30)
+    n = sys_.n_states
+    A = sys_.A.copy()
+    # a damping rate far above the natural frequencies (~60 rad/s) at five masses: overdamped,
+    # real eigenvalues among the pairs
+    for i in range(0, 40, 8):
+        A[40 + i, 40 + i] -= 1e4
+    sys_ = _system(A, sys_.B, sys_.C)
+    form = ModalForm(sys_)
+    vec = form._vectors
+    assert form.ok and form.q == 0 and len(vec.real) and len(vec.first)
+    lam, U, V = fr.eig_left_right(A)
+    assert np.array_equal(lam, form.lam)
+    # A V = V Λ and Uᴴ A = Λ Uᴴ to the backward error of geev (~n eps ‖A‖); 1e-10 ‖A‖ wide
+    size = np.abs(A).max()
+    assert np.abs(A @ V - V * lam).max() < 1e-10 * size
+    assert np.abs(U.conj().T @ A - lam[:, None] * U.conj().T).max() < 1e-10 * size
+    Y = rng.standard_normal((n, 5)) + 1j * rng.standard_normal((n, 5))
+    R = rng.standard_normal((n, 3))
+    J = np.array([0, 1, int(vec.real[0]), int(vec.second[-1])])
+    # each product: the same real operations in another order, ~n eps relative (measured
+    # below 1e-15); 1e-13 relative to the largest entry is a margin of 100 and more
+    checks = [(vec.dots(), np.einsum("ij,ij->j", U.conj(), V)),
+              (vec.right(Y), V @ Y),
+              (vec.left(Y), U.conj().T @ Y),
+              (vec.left(R), U.conj().T @ R),
+              (vec.times_real(sys_.C), sys_.C @ V),
+              (vec.columns(vec.vl, J), U[:, J]),
+              (vec.columns(vec.vr, J), V[:, J]),
+              (vec.left_rows_times_v(J), (U.conj().T @ V)[J])]
+    cols, absv = vec.abs_halves()
+    checks.append((absv, np.abs(V[:, cols])))
+    for got, want in checks:
+        assert got.shape == want.shape
+        assert np.abs(got - want).max() <= 1e-13 * np.abs(want).max()
+    assert sorted(np.concatenate([cols, vec.second]).tolist()) == list(range(n))
+    f = np.linspace(0.1, 20.0, 300)
+    h, _ = form.evaluate_auto(2j * np.pi * f)
+    assert "U" not in vec.__dict__ and "V" not in vec.__dict__       # never expanded
+    ref = _dense(sys_, 2j * np.pi * f[::30])
+    # the accuracy target of the route: 1e-9 of each output's largest |H|
+    scale = np.abs(ref).max(axis=(0, 2))
+    assert (np.abs(h[::30] - ref) / scale[None, :, None]).max() < 1e-9
+    assert np.array_equal(form.Vx, V)                 # formed when asked for: V itself
+
+
 def test_distinct_eigenvalues_need_no_inverse():
     """Distinct eigenvalues: the rows of V⁻¹ are the scaled left vectors, no cluster and no
     inverse is formed, and κₖ = 1/|uₖᴴ vₖ| equals ‖wₖ‖‖vₖ‖ from an independent inverse."""

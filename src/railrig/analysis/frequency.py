@@ -64,7 +64,13 @@ import pandas as pd
 import scipy.linalg as sla
 import xarray as xr
 
-from ..equations.companion import CompanionForm, companion_form, eig_left_right
+from ..equations.companion import (
+    CompanionForm,
+    companion_form,
+    eig_left_right,
+    eig_packed,
+    expand_packed,
+)
 from ..equations.statespace import StateSpace, as_system
 from ..errors import AnalysisError, InputError, check_labels
 from ..model import Model
@@ -331,9 +337,122 @@ _WEAK_COUPLING = 1e-6
 _REFINE_STEPS = 3
 
 
-def _left_inverse(VL: np.ndarray, VR: np.ndarray, lam: np.ndarray | None = None):
-    """The rows of ``V⁻¹`` from the unit left vectors ``U`` (columns of ``VL``) and right
-    vectors ``V`` (columns of ``VR``) of one eigendecomposition.
+class _PackedVectors:
+    """Left and right eigenvectors of a real matrix kept in LAPACK geev's real packing (see
+    :func:`railrig.equations.companion.eig_packed`), with the products the modal route needs
+    taken over the packed real columns — no complex n × n copy: the vectors of a conjugate
+    pair are conjugate, so ``v y₁ + v̄ y₂ = (Re v)(y₁ + y₂) + (Im v) i(y₁ − y₂)`` and, for
+    ``u = a + i b``, ``uᴴ R = aᵀR − i bᵀR`` and ``ūᴴ R = aᵀR + i bᵀR``: one real product (4
+    real operations per entry) instead of a complex one (8).  The complex matrices ``U`` and
+    ``V`` are formed when first asked for (clusters of coupled vectors, ``V⁻¹`` formed, the
+    time-response basis)."""
+
+    def __init__(self, wi: np.ndarray, vl: np.ndarray, vr: np.ndarray):
+        self.wi, self.vl, self.vr = wi, vl, vr
+        self.first = np.flatnonzero(wi > 0)
+        self.second = self.first + 1
+        self.real = np.flatnonzero(wi == 0)
+
+    @functools.cached_property
+    def U(self) -> np.ndarray:
+        """The complex left vectors (columns), n × n."""
+        return expand_packed(self.wi, self.vl)
+
+    @functools.cached_property
+    def V(self) -> np.ndarray:
+        """The complex right vectors (columns), n × n."""
+        return expand_packed(self.wi, self.vr)
+
+    def dots(self) -> np.ndarray:
+        """``diag(Uᴴ V)``: for ``u = a + i b``, ``v = c + i d`` of a pair ``uᴴ v = aᵀc + bᵀd
+        + i (aᵀd − bᵀc)``, its conjugate for the second member."""
+        vl, vr, f, g = self.vl, self.vr, self.first, self.second
+        d = np.einsum("ij,ij->j", vl, vr).astype(complex)
+        if len(f):
+            cross = np.einsum("ij,ij->j", vl[:, f], vr[:, g]) - np.einsum(
+                "ij,ij->j", vl[:, g], vr[:, f])
+            d[f] = d[f] + d[g] + 1j * cross
+            d[g] = d[f].conj()
+        return d
+
+    def right(self, Y: np.ndarray) -> np.ndarray:
+        """``V Y`` for a complex Y (n, N)."""
+        f, g = self.first, self.second
+        coef = np.array(Y, dtype=complex, order="C")
+        a, b = coef[f], coef[g]
+        coef[f] = a + b
+        coef[g] = 1j * (a - b)
+        out = np.empty((self.vr.shape[0], coef.shape[1]), dtype=complex)
+        np.matmul(self.vr, coef.view(np.float64), out=out.view(np.float64))
+        return out
+
+    def left(self, R: np.ndarray) -> np.ndarray:
+        """``Uᴴ R`` for a real or complex R (n, N)."""
+        f, g = self.first, self.second
+        if np.iscomplexobj(R):
+            Rc = np.ascontiguousarray(R)
+            P = np.empty((self.vl.shape[1], Rc.shape[1]), dtype=complex)
+            np.matmul(self.vl.T, Rc.view(np.float64), out=P.view(np.float64))
+        else:
+            P = (self.vl.T @ R).astype(complex)
+        a, b = P[f], 1j * P[g]
+        P[f] = a - b
+        P[g] = a + b
+        return P
+
+    def times_real(self, R: np.ndarray) -> np.ndarray:
+        """``R V`` for a real R (k, n)."""
+        P = (R @ self.vr).astype(complex)
+        f, g = self.first, self.second
+        P[:, f] += 1j * P[:, g]
+        P[:, g] = P[:, f].conj()
+        return P
+
+    def _parts(self, columns: np.ndarray):
+        """For the given columns: the column of the real part, whether it is a member of a
+        pair, and the sign of its imaginary part (−1 for the second member)."""
+        columns = np.asarray(columns, dtype=int)
+        second = np.isin(columns, self.second)
+        pair = second | np.isin(columns, self.first)
+        return np.where(second, columns - 1, columns), pair, np.where(second, -1.0, 1.0)
+
+    def columns(self, packed: np.ndarray, columns: np.ndarray) -> np.ndarray:
+        """The complex vectors (of ``packed``, ``vl`` or ``vr``) at the given columns."""
+        re, pair, sign = self._parts(columns)
+        out = packed[:, re].astype(complex)
+        out[:, pair] += 1j * (sign[pair] * packed[:, re[pair] + 1])
+        return out
+
+    def abs_halves(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(columns, |V|)``: the first members of the pairs and the real eigenvalues, and
+        the entrywise moduli of their vectors, real (n, len(columns)) C-ordered (``|v̄| =
+        |v|``: the second members need no column of their own)."""
+        vt = self.vr.T                             # C-ordered rows: the packed columns
+        nf = len(self.first)
+        out = np.empty((nf + len(self.real), vt.shape[1]))
+        a, b = vt[self.first], vt[self.second]
+        np.multiply(a, a, out=out[:nf])
+        out[:nf] += b * b
+        np.sqrt(out[:nf], out=out[:nf])
+        np.abs(vt[self.real], out=out[nf:])
+        return np.concatenate([self.first, self.real]), np.ascontiguousarray(out.T)
+
+    def left_rows_times_v(self, rows: np.ndarray) -> np.ndarray:
+        """The rows ``rows`` of ``Uᴴ V``, (len(rows), n): ``(U_Jᴴ V)ᵀ = Vᵀ conj(U_J)``, with
+        ``v = c ± i d`` for the two members of a pair, ``vᵀ X = cᵀX ± i dᵀX``."""
+        X = np.ascontiguousarray(self.columns(self.vl, rows).conj())
+        P = np.empty((self.vr.shape[1], X.shape[1]), dtype=complex)
+        np.matmul(self.vr.T, X.view(np.float64), out=P.view(np.float64))
+        f, g = self.first, self.second
+        a, b = P[f], 1j * P[g]
+        P[f] = a + b
+        P[g] = a - b
+        return P.T
+
+
+def _left_inverse(vectors: _PackedVectors, lam: np.ndarray):
+    """The rows of ``V⁻¹`` from the unit left vectors ``U`` and right vectors ``V`` of one
+    eigendecomposition (``vectors``: LAPACK's packing, see :class:`_PackedVectors`).
 
     For distinct eigenvalues ``Uᴴ V`` is diagonal, and the rows of ``V⁻¹`` are ``uₖᴴ/(uₖᴴ
     vₖ)`` (Golub & Van Loan, Matrix Computations, 4th ed., §7.2).  Inside the eigenspace of a
@@ -362,10 +481,10 @@ def _left_inverse(VL: np.ndarray, VR: np.ndarray, lam: np.ndarray | None = None)
     of ``(J, G_JJ⁻¹)`` and ``refine`` True when couplings are left to the refinement step;
     ``(dots, [], V⁻¹, False)`` when the clusters are too large (one inverse); or ``None`` when
     ``V`` is singular."""
-    n = VR.shape[0]
-    dots = np.einsum("ij,ij->j", VL.conj(), VR)                            # uₖᴴ vₖ
+    n = vectors.vr.shape[0]
+    dots = vectors.dots()                                                  # uₖᴴ vₖ
     Z = _probe_vectors(n)
-    Y = ((VR @ Z).conj().T @ VL).conj().T - dots[:, None] * Z              # Uᴴ V z − diag z
+    Y = vectors.left(vectors.right(Z)) - dots[:, None] * Z                 # Uᴴ V z − diag z
     # the rounding of a computed dot product of two unit vectors is below n·eps (Higham,
     # Accuracy and Stability of Numerical Algorithms, 2nd ed., 2002, §3.1): couplings under it
     # cannot be resolved and are not chased
@@ -378,7 +497,7 @@ def _left_inverse(VL: np.ndarray, VR: np.ndarray, lam: np.ndarray | None = None)
     if not len(flagged):
         return dots, [], None, True
     if len(flagged) <= _CLUSTER_SHARE * n:
-        G = _exact_rows(VL, VR, flagged, lam)
+        G = _exact_rows(vectors, flagged, lam)
         G[np.arange(len(flagged)), flagged] = 0.0
         rows, cols = np.nonzero(~(np.abs(G) <= strong[flagged, None]))
         import scipy.sparse as sp
@@ -393,24 +512,24 @@ def _left_inverse(VL: np.ndarray, VR: np.ndarray, lam: np.ndarray | None = None)
             for J in groups:
                 # rows of J outside ``flagged`` passed the probe: their couplings outside J
                 # are below the tolerance, so G restricted to J is the whole coupling
-                GJ = VL[:, J].conj().T @ VR[:, J]
+                GJ = vectors.columns(vectors.vl, J).conj().T @ vectors.columns(vectors.vr, J)
                 try:
                     clusters.append((J, np.linalg.inv(GJ)))
                 except np.linalg.LinAlgError:
                     return None
             return dots, clusters, None, True
     try:
-        return dots, [], np.linalg.inv(VR), False
+        return dots, [], np.linalg.inv(vectors.V), False
     except np.linalg.LinAlgError:
         return None
 
 
-def _exact_rows(VL: np.ndarray, VR: np.ndarray, rows: np.ndarray,
+def _exact_rows(vectors: _PackedVectors, rows: np.ndarray,
                 lam: np.ndarray | None) -> np.ndarray:
     """The rows ``rows`` of ``Uᴴ V``; for the second member of a conjugate pair (LAPACK's
     adjacent order, checked on ``lam``) from the first one's row, ``G_k̄ = conj(G_k)[perm]``
     with ``perm`` swapping the members of every pair."""
-    n = VR.shape[0]
+    n = vectors.vr.shape[0]
     if lam is not None and len(lam) == n:
         first = np.flatnonzero(lam.imag > 0)
         if len(first) and first[-1] + 1 < n and np.array_equal(lam[first + 1],
@@ -418,7 +537,7 @@ def _exact_rows(VL: np.ndarray, VR: np.ndarray, rows: np.ndarray,
             perm = np.arange(n)
             perm[first], perm[first + 1] = first + 1, first
             base = np.union1d(rows[lam[rows].imag >= 0], perm[rows[lam[rows].imag < 0]])
-            Gb = VL[:, base].conj().T @ VR
+            Gb = vectors.left_rows_times_v(base)
             G = np.empty((len(rows), n), dtype=complex)
             at = np.searchsorted(base, np.where(lam[rows].imag >= 0, rows, perm[rows]))
             own = lam[rows].imag >= 0
@@ -426,7 +545,7 @@ def _exact_rows(VL: np.ndarray, VR: np.ndarray, rows: np.ndarray,
             if (~own).any():
                 G[~own] = Gb[at[~own]][:, perm].conj()
             return G
-    return VL[:, rows].conj().T @ VR
+    return vectors.left_rows_times_v(rows)
 
 
 @functools.lru_cache(maxsize=8)
@@ -471,11 +590,15 @@ class ModalForm:
         # With ``companion`` (the state matrix is the companion form of symmetric M, C, K;
         # railrig.equations.companion) geev computes the right vectors only and the left ones
         # are derived from them.
-        lam, VL, VR = eig_left_right(A, companion)
-        if lam is None:
+        packed = eig_packed(A, companion)
+        if packed is None:
             return
-        self._VL, self._VR = VL, VR
-        inverse = _left_inverse(VL, VR, lam)
+        wr, wi, vl, vr = packed
+        lam = wr + 1j * wi
+        # the vectors stay in LAPACK's real packing: the products below run over its real
+        # columns, and the complex U, V are formed only where needed (:class:`_PackedVectors`)
+        self._vectors = vectors = _PackedVectors(wi, vl, vr)
+        inverse = _left_inverse(vectors, lam)
         if inverse is None:
             return
         dots, clusters, WT, refine = inverse
@@ -485,21 +608,21 @@ class ModalForm:
             with np.errstate(divide="ignore", over="ignore"):
                 kappa = 1.0 / np.abs(dots)
             for J, Ginv in clusters:
-                kappa[J] = np.linalg.norm(Ginv @ VL[:, J].conj().T, axis=1)
+                kappa[J] = np.linalg.norm(Ginv @ vectors.columns(vl, J).conj().T, axis=1)
         else:
             self._Wx = WT
             with np.errstate(over="ignore", invalid="ignore"):
                 # the Jordan pair of a free rigid-body mode has κ → ∞ (overflow to inf): it
                 # is split off below like any κ > limit, so the overflow is expected
-                kappa = np.linalg.norm(WT, axis=1) * np.linalg.norm(VR, axis=0)
+                kappa = np.linalg.norm(WT, axis=1) * np.linalg.norm(vectors.V, axis=0)
         bad = ~(kappa <= limit)
         q = int(bad.sum())
         self.q = q
         self.kappa = kappa
         if q == 0:
-            self.lam, self.CV = lam, _rc(sys_.C, VR)
+            self.lam, self.CV = lam, vectors.times_real(sys_.C)
             self.WB = self._left_times(sys_.B, refine=True)
-            self.Vx = VR
+            self._diagonal_is_a = True        # Vx is V itself (formed when first asked for)
             self.kappa_modes = kappa
             self.ok = True
             return
@@ -554,6 +677,28 @@ class ModalForm:
         self.ok = True
 
     @property
+    def _VL(self) -> np.ndarray:
+        """The complex unit left vectors of the eigendecomposition (columns)."""
+        return self._vectors.U
+
+    @property
+    def _VR(self) -> np.ndarray:
+        """The complex unit right vectors of the eigendecomposition (columns)."""
+        return self._vectors.V
+
+    @property
+    def Vx(self) -> np.ndarray:
+        """The right eigenvectors of the diagonal part in the coordinates of the system
+        (columns; formed when first asked for where they are those of A itself)."""
+        if "_Vx" not in self.__dict__ and getattr(self, "_diagonal_is_a", False):
+            self._Vx = self._vectors.V
+        return self._Vx
+
+    @Vx.setter
+    def Vx(self, value: np.ndarray) -> None:
+        self._Vx = value
+
+    @property
     def Wx(self) -> np.ndarray:
         """The rows of ``V⁻¹`` of the diagonal part in the coordinates of the system
         (formed when first asked for: the modal sum itself needs only ``V⁻¹ B``)."""
@@ -585,14 +730,14 @@ class ModalForm:
         if refine and self._refine and not hasattr(self, "_Wx"):
             Rc = R if np.iscomplexobj(R) else R.astype(complex)
             for _ in range(_REFINE_STEPS):
-                out += self._left_plain(Rc - self._VR @ out)
+                out += self._left_plain(Rc - self._vectors.right(out))
         return out
 
     def _left_plain(self, R: np.ndarray) -> np.ndarray:
         complex_r = np.iscomplexobj(R)
         if hasattr(self, "_Wx"):
             return self._Wx @ R if complex_r else _cr(self._Wx, R)
-        UR = ((R.conj().T if complex_r else R.T) @ self._VL).conj().T    # Uᴴ R, (n, k)
+        UR = self._vectors.left(R)                                      # Uᴴ R, (n, k)
         out = UR / self._dots[:, None]
         for J, Ginv in self._clusters:
             out[J] = Ginv @ UR[J]
@@ -846,7 +991,10 @@ class ModalForm:
         return self._pair_basis_cache
 
     def _right_times(self, Y: np.ndarray) -> np.ndarray:
-        """``V Y`` for a complex Y (r, N) of the diagonal part (:meth:`_pair_bases`)."""
+        """``V Y`` for a complex Y (r, N) of the diagonal part (:meth:`_pair_bases`; over
+        the packed vectors of geev where the diagonal part is all of A)."""
+        if getattr(self, "_diagonal_is_a", False):
+            return self._vectors.right(Y)
         bases = self._pair_bases()
         if bases is None:
             return self.Vx @ Y
@@ -862,7 +1010,10 @@ class ModalForm:
 
     def _left_times_pairs(self, R: np.ndarray) -> np.ndarray:
         """``V⁻¹ R`` for a complex R (n, N) as :meth:`_left_times` (no refinement), its n × n
-        product over the real bases of :meth:`_pair_bases`."""
+        product over the real bases of :meth:`_pair_bases` (over the packed vectors of geev
+        where the diagonal part is all of A and ``V⁻¹`` is not formed)."""
+        if getattr(self, "_diagonal_is_a", False) and not hasattr(self, "_Wx"):
+            return self._left_plain(np.asarray(R, dtype=complex))
         bases = self._pair_bases()
         if bases is None:
             return self._left_times(R)
@@ -894,7 +1045,13 @@ class ModalForm:
             # |v̄| = |v|: one product per conjugate pair when the pairs are adjacent (LAPACK's
             # order, the eigenvalue with Im λ > 0 first)
             neg = np.flatnonzero(lam.imag < 0)
-            if len(neg) and neg[0] > 0 and np.array_equal(lam[neg - 1], lam[neg].conj()):
+            if getattr(self, "_diagonal_is_a", False):
+                # from geev's packed vectors: no complex V needed
+                keep, absv = self._vectors.abs_halves()
+                rho = np.empty(len(lam))
+                rho[keep] = np.linalg.norm(A @ absv, axis=0)
+                rho[self._vectors.second] = rho[self._vectors.first]
+            elif len(neg) and neg[0] > 0 and np.array_equal(lam[neg - 1], lam[neg].conj()):
                 keep = np.flatnonzero(lam.imag >= 0)
                 rho = np.empty(len(lam))
                 rho[keep] = np.linalg.norm(A @ np.abs(self.Vx[:, keep]), axis=0)

@@ -59,7 +59,7 @@ import scipy.sparse as sp
 
 from .statespace import StateSpace
 
-__all__ = ["CompanionForm", "companion_form", "eig_left_right"]
+__all__ = ["CompanionForm", "companion_form", "eig_left_right", "eig_packed", "expand_packed"]
 
 _EPS = np.finfo(float).eps
 
@@ -169,16 +169,15 @@ def companion_form(system: StateSpace) -> CompanionForm | None:
     return CompanionForm(Ms, sp.csr_matrix(C), np.ones(2 * n))
 
 
-def eig_left_right(A: np.ndarray, companion: CompanionForm | None = None):
-    """Eigenvalues with unit-norm left and right eigenvectors of a real matrix, ``(lam, U,
-    V)`` with ``A V = V diag(lam)`` and ``Uᴴ A = diag(lam) Uᴴ`` (LAPACK geev called directly,
-    with its optimal workspace; the real-packed vectors of a conjugate pair are expanded to
-    complex columns), or ``(None, None, None)`` when LAPACK fails or returns non-finite values.
-
-    With ``companion`` (the :class:`CompanionForm` of ``A``, its ``scale`` the balancing that
-    made ``A`` from the model's state matrix) geev computes the right vectors only, and the
-    left ones are derived from them (see the module) in LAPACK's packing, the real and
-    imaginary parts of one member of every conjugate pair (the other is its conjugate)."""
+def eig_packed(A: np.ndarray, companion: CompanionForm | None = None):
+    """Eigenvalues with unit-norm left and right eigenvectors of a real matrix in LAPACK
+    geev's real packing, ``(wr, wi, vl, vr)``: for a conjugate pair ``λ, λ̄`` (``wi > 0`` in
+    column k, its conjugate in column k + 1) the columns k and k + 1 hold the real and
+    imaginary parts of the vector of λ, the vector of λ̄ being its conjugate; a real
+    eigenvalue's column holds its real vector.  ``None`` when LAPACK fails or returns
+    non-finite values.  geev is called directly, with its optimal workspace; with
+    ``companion`` (the :class:`CompanionForm` of ``A``) it computes the right vectors only and
+    the left ones are derived from them (see the module)."""
     A = np.asarray(A, dtype=float)
     geev, geev_lwork = sla.get_lapack_funcs(("geev", "geev_lwork"), (A,))
     want_left = companion is None
@@ -186,21 +185,40 @@ def eig_left_right(A: np.ndarray, companion: CompanionForm | None = None):
     # the unblocked code, measured 1.5–2× slower at 1 080 states
     work, info = geev_lwork(A.shape[0], compute_vl=int(want_left), compute_vr=1)
     if info != 0:
-        return None, None, None
+        return None
     wr, wi, vl, vr, info = geev(A, compute_vl=int(want_left), compute_vr=1, lwork=int(work))
     if info != 0 or not np.all(np.isfinite(vr)):
-        return None, None, None
+        return None
     if not want_left:
         vl = companion.left_vectors(wi, vr)
     if not np.all(np.isfinite(vl)):
-        return None, None, None
-    lam = wr + 1j * wi
+        return None
+    return wr, wi, vl, vr
+
+
+def expand_packed(wi: np.ndarray, packed: np.ndarray) -> np.ndarray:
+    """The complex eigenvectors (columns) from LAPACK's real packing (see :func:`eig_packed`)
+    and the imaginary parts ``wi`` of the eigenvalues."""
     pairs = np.flatnonzero(wi > 0)       # first column of each pair: v = re + i·im, then v̄
-    out = []
-    for packed in (vl, vr):
-        full = packed.astype(complex)    # the order LAPACK (or the derivation) gave it
-        if len(pairs):
-            full[:, pairs] = packed[:, pairs] + 1j * packed[:, pairs + 1]
-            full[:, pairs + 1] = full[:, pairs].conj()
-        out.append(full)
-    return lam, out[0], out[1]
+    full = packed.astype(complex)        # the order LAPACK (or the derivation) gave it
+    if len(pairs):
+        full[:, pairs] = packed[:, pairs] + 1j * packed[:, pairs + 1]
+        full[:, pairs + 1] = full[:, pairs].conj()
+    return full
+
+
+def eig_left_right(A: np.ndarray, companion: CompanionForm | None = None):
+    """Eigenvalues with unit-norm left and right eigenvectors of a real matrix, ``(lam, U,
+    V)`` with ``A V = V diag(lam)`` and ``Uᴴ A = diag(lam) Uᴴ`` (:func:`eig_packed`, the
+    real-packed vectors of a conjugate pair expanded to complex columns), or ``(None, None,
+    None)`` when LAPACK fails or returns non-finite values.
+
+    With ``companion`` (the :class:`CompanionForm` of ``A``, its ``scale`` the balancing that
+    made ``A`` from the model's state matrix) geev computes the right vectors only, and the
+    left ones are derived from them (see the module) in LAPACK's packing, the real and
+    imaginary parts of one member of every conjugate pair (the other is its conjugate)."""
+    packed = eig_packed(A, companion)
+    if packed is None:
+        return None, None, None
+    wr, wi, vl, vr = packed
+    return wr + 1j * wi, expand_packed(wi, vl), expand_packed(wi, vr)
