@@ -6,8 +6,9 @@ automatic frequency response and modal_analysis against the bound they cannot be
 The geev call with left and right vectors is timed as well, and geev with right vectors only
 plus the left vectors derived from them for the companion form of symmetric M, C, K
 (railrig.equations.companion; what frequency_response and modal_analysis make when A is that
-form); and each route the other way (with geev's own left vectors), interleaved with the rest,
-with the per-round ratios of the pairs.
+form), both in LAPACK's real packing as the modal frequency response uses them
+(``eig_packed``, no complex copies); and each route the other way (with geev's own left
+vectors), interleaved with the rest, with the per-round ratios of the pairs.
 
 Medians of ``--repeat`` runs (default 3), every measurement interleaved with the others so
 that a change of the machine's load affects all alike; the load average is printed.
@@ -49,11 +50,11 @@ from models import random_bodies, row_error, train_model
 import railrig
 from railrig.analysis import frequency as fr
 from railrig.analysis import modal as modal_module
-from railrig.analysis.frequency import eig_left_right, frequency_response
+from railrig.analysis.frequency import frequency_response
 from railrig.analysis.modal import modal_analysis
 from railrig.analysis.numerics import balanced, balancing_scale
 from railrig.equations import companion as companion_module
-from railrig.equations.companion import companion_form
+from railrig.equations.companion import companion_form, eig_packed
 
 GEEV_R = "geev right vectors + derived left"
 #: (label, owner, attribute, depth) of the timed stages of the automatic frequency response
@@ -62,7 +63,7 @@ STAGES = [("route choice (cost estimates)", fr, "route_costs", 0),
           ("balanced system", fr, "_balanced", 0),
           ("companion-form check", fr, "companion_form", 0),
           ("modal form", fr.ModalForm, "__init__", 0),
-          ("eigendecomposition", fr, "eig_left_right", 1),
+          ("eigendecomposition", fr, "eig_packed", 1),
           ("geev (LAPACK)", None, "geev", 2),
           ("derived left vectors", companion_module.CompanionForm, "left_vectors", 2),
           ("biorthogonality check", fr, "_left_inverse", 1),
@@ -76,7 +77,7 @@ STAGES = [("route choice (cost estimates)", fr, "route_costs", 0),
 
 @contextlib.contextmanager
 def stage_timers(acc):
-    """Wrap every stage of STAGES (and LAPACK geev as eig_left_right calls it) with a timer
+    """Wrap every stage of STAGES (and LAPACK geev as eig_packed calls it) with a timer
     adding its wall time to ``acc[label]``."""
     def timed(label, fn):
         @functools.wraps(fn)
@@ -181,8 +182,8 @@ def main() -> None:
             return modal_analysis(sys_)
 
     runs = {"eig": lambda: np.linalg.eig(A),
-            "geev with left and right vectors": lambda: eig_left_right(Ab),
-            "geev right vectors + derived left": lambda: eig_left_right(Ab, derived),
+            "geev with left and right vectors": lambda: eig_packed(Ab),
+            "geev right vectors + derived left": lambda: eig_packed(Ab, derived),
             "eig + solve + GEMM (bound)": bound,
             "railrig frequency_response (auto)": lambda: frequency_response(sys_, f),
             "the same, geev's left vectors": frf_geev_left,
@@ -208,6 +209,9 @@ def main() -> None:
         for key in ("eig", "geev with left and right vectors", "the same, geev's left vectors",
                     "railrig modal_analysis", "modal_analysis, geev left vectors"):
             runs.pop(key)
+    # warm-up (the GEMM rate of the route model, measured once per process; LAPACK wrappers)
+    frequency_response(sys_, f[:5])
+    ct.frequency_response(2 * np.pi * f[:5])
     times = {k: [] for k in runs}
     cpu = {k: [] for k in runs}    # CPU time of the process: less sensitive to the others' load
     out = {}
