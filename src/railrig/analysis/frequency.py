@@ -14,8 +14,9 @@ the input, unwrapped along frequency.
 Numerical routes (every one on the balanced system, LAPACK gebal, except ``"direct"``):
 
 ``"modal"``
-    ``A = V Λ V⁻¹`` once (one LAPACK geev with left and right vectors; the rows of ``V⁻¹``
-    from the left vectors, see :func:`_left_inverse`), then ``H = (C V) diag(1/(s − λ)) (V⁻¹ B)``
+    ``A = V Λ V⁻¹`` once (one LAPACK geev with left and right vectors, kept in LAPACK's real
+    packing, see :class:`_PackedVectors`; the rows of ``V⁻¹`` from the left vectors, see
+    :func:`_left_inverse`), then ``H = (C V) diag(1/(s − λ)) (V⁻¹ B)``
     — a rank-n sum per frequency, O(n p m) per frequency and fully vectorised.  Its rounding
     error grows with the condition numbers ``κ_k`` of the eigenvalues; eigenvalues with
     ``κ_k > 1e4`` (the Jordan pair of a rigid-body mode, nearly defective pairs) are first

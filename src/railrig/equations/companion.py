@@ -28,7 +28,7 @@ LAPACK's left vectors ``u`` (``uᴴ A = λ uᴴ``) are ``u = ȳ``, and for the b
 Computing the left vectors so, instead of by LAPACK geev, leaves geev the right vectors only
 (CPU time measured 0.69 s against 0.78 s with both sets at 1 080 states, at load ~4); the
 derivation is one real sparse product with M and C each and O(n²) scalings (~0.03 s).
-``railrig.analysis.modal.modal_analysis`` uses it; the modal frequency response does not by
+``railrig.analysis.modal.modal_analysis`` uses it, and so does the modal frequency response by
 default (see ``railrig.analysis.frequency.DERIVE_LEFT_VECTORS``).  It is taken only when the
 state matrix is, to rounding, the companion form of symmetric M, C, K (:func:`companion_form`):
 otherwise — actuator or other first-order states, speed-dependent creep forces or gyroscopic
