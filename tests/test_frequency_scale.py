@@ -142,6 +142,60 @@ def test_refinement_products_over_real_pair_bases():
     assert np.abs(stand._right_times(Ys) - want).max() < 1e-12 * np.abs(want).max()
 
 
+def test_products_over_geev_packed_vectors():
+    """The modal route keeps geev's eigenvectors in LAPACK's real packing and takes every
+    product over the packed real columns; references: the complex U and V expanded from the
+    packing (railrig.equations.companion.eig_left_right, checked against A itself here:
+    ``A V = V Λ``, ``Uᴴ A = Λ Uᴴ``) multiplied as complex matrices.  On a matrix with
+    conjugate pairs and real eigenvalues interleaved, a plain frequency response forms
+    neither complex U nor V."""
+    rng = np.random.default_rng(81)
+    sys_ = _coupled_chain(40, rng, 30)
+    n = sys_.n_states
+    A = sys_.A.copy()
+    # a damping rate far above the natural frequencies (~60 rad/s) at five masses: overdamped,
+    # real eigenvalues among the pairs
+    for i in range(0, 40, 8):
+        A[40 + i, 40 + i] -= 1e4
+    sys_ = _system(A, sys_.B, sys_.C)
+    form = ModalForm(sys_)
+    vec = form._vectors
+    assert form.ok and form.q == 0 and len(vec.real) and len(vec.first)
+    lam, U, V = fr.eig_left_right(A)
+    assert np.array_equal(lam, form.lam)
+    # A V = V Λ and Uᴴ A = Λ Uᴴ to the backward error of geev (~n eps ‖A‖); 1e-10 ‖A‖ wide
+    size = np.abs(A).max()
+    assert np.abs(A @ V - V * lam).max() < 1e-10 * size
+    assert np.abs(U.conj().T @ A - lam[:, None] * U.conj().T).max() < 1e-10 * size
+    Y = rng.standard_normal((n, 5)) + 1j * rng.standard_normal((n, 5))
+    R = rng.standard_normal((n, 3))
+    J = np.array([0, 1, int(vec.real[0]), int(vec.second[-1])])
+    # each product: the same real operations in another order, ~n eps relative (measured
+    # below 1e-15); 1e-13 relative to the largest entry is a margin of 100 and more
+    checks = [(vec.dots(), np.einsum("ij,ij->j", U.conj(), V)),
+              (vec.right(Y), V @ Y),
+              (vec.left(Y), U.conj().T @ Y),
+              (vec.left(R), U.conj().T @ R),
+              (vec.times_real(sys_.C), sys_.C @ V),
+              (vec.columns(vec.vl, J), U[:, J]),
+              (vec.columns(vec.vr, J), V[:, J]),
+              (vec.left_rows_times_v(J), (U.conj().T @ V)[J])]
+    cols, absv = vec.abs_halves()
+    checks.append((absv, np.abs(V[:, cols])))
+    for got, want in checks:
+        assert got.shape == want.shape
+        assert np.abs(got - want).max() <= 1e-13 * np.abs(want).max()
+    assert sorted(np.concatenate([cols, vec.second]).tolist()) == list(range(n))
+    f = np.linspace(0.1, 20.0, 300)
+    h, _ = form.evaluate_auto(2j * np.pi * f)
+    assert "U" not in vec.__dict__ and "V" not in vec.__dict__       # never expanded
+    ref = _dense(sys_, 2j * np.pi * f[::30])
+    # the accuracy target of the route: 1e-9 of each output's largest |H|
+    scale = np.abs(ref).max(axis=(0, 2))
+    assert (np.abs(h[::30] - ref) / scale[None, :, None]).max() < 1e-9
+    assert np.array_equal(form.Vx, V)                 # formed when asked for: V itself
+
+
 def test_distinct_eigenvalues_need_no_inverse():
     """Distinct eigenvalues: the rows of V⁻¹ are the scaled left vectors, no cluster and no
     inverse is formed, and κₖ = 1/|uₖᴴ vₖ| equals ‖wₖ‖‖vₖ‖ from an independent inverse."""
@@ -263,7 +317,12 @@ def test_route_choice_times_close_routes_and_runs_the_cheapest(extra):
         assert choice.estimates["banded"] < np.inf
         assert "timed at 3 frequencies" in choice.reason
     else:
-        assert choice.estimates["banded"] == np.inf and "half-bandwidth" in choice.reason
+        # either reordered (half-bandwidth above BAND_MAX) or ruled out before the reordering
+        # by the lower bounds of the per-frequency routes, at 3× the best dense route or more
+        best_dense = min(choice.estimates["modal"], choice.estimates["schur"])
+        assert ((choice.estimates["banded"] == np.inf and "half-bandwidth" in choice.reason)
+                or ("ruled out by lower bounds" in choice.reason
+                    and choice.estimates["banded"] >= 3.0 * best_dense))
         assert choice.method == "modal"
     frf = frequency_response(sys_, f)
     assert frf.attrs["route_reason"].startswith("cheapest estimated route")
@@ -272,6 +331,87 @@ def test_route_choice_times_close_routes_and_runs_the_cheapest(extra):
     scale = np.abs(ref).max(axis=(1, 2), keepdims=True)
     # the accuracy target of every route: 1e-9 relative to each output's largest |H|
     assert (np.abs(frf.values[:, :, sub] - ref) / scale).max() < 1e-9
+
+
+def _bandwidth_and_envelope(P, order):
+    """Half-bandwidth and envelope Σᵢ wᵢ² of the symmetric boolean pattern P in ``order``,
+    by their definitions (row by row)."""
+    Q = P[np.ix_(order, order)]
+    n = len(order)
+    half, env = 0, 0.0
+    for i in range(n):
+        cols = np.flatnonzero(Q[i])
+        if len(cols):
+            half = max(half, int(np.max(np.abs(cols - i))))
+        first = min(int(cols.min()) if len(cols) else i, i)
+        env += float(i - first + 1) ** 2
+    return half, env
+
+
+def test_pattern_bounds_hold_for_every_ordering():
+    """The lower bounds of the half-bandwidth and envelope hold for every ordering: checked
+    exhaustively against all 5 040 orderings of random 7-node patterns (the bounds are
+    minima over no ordering, so the smallest over all orderings must not be below them), and
+    against the reverse Cuthill–McKee ordering of larger random patterns; exact for a path
+    (tridiagonal: half-bandwidth 1, envelope 1 + 4(n − 1) against (2n − 1)²/n)."""
+    import itertools
+
+    rng = np.random.default_rng(71)
+    for _ in range(4):
+        P = rng.random((7, 7)) < 0.35
+        P = P | P.T
+        np.fill_diagonal(P, True)
+        half, env = fr.pattern_bounds(P.astype(float))
+        sizes = [_bandwidth_and_envelope(P, np.array(o))
+                 for o in itertools.permutations(range(7))]
+        assert min(h for h, _ in sizes) >= half
+        assert min(e for _, e in sizes) >= env
+    for density in (0.01, 0.05, 0.2):
+        P = rng.random((120, 120)) < density
+        A = np.where(P | P.T, rng.standard_normal((120, 120)), 0.0)
+        half, env = fr.pattern_bounds(A)
+        st = fr.structure(A)
+        assert st.lower >= half and st.upper >= half and st.envelope >= env
+        import scipy.sparse as sp
+
+        assert fr.pattern_bounds(sp.csr_matrix(A)) == (half, env)
+    n = 50
+    path = np.eye(n) + np.eye(n, k=1) + np.eye(n, k=-1)
+    half, env = fr.pattern_bounds(path)
+    assert half == 1
+    # (n + E)²/n with E = n − 1 edges, below the envelope 4n − 3 of the natural order by 1 − 1/n
+    assert env == pytest.approx((2 * n - 1) ** 2 / n, rel=1e-15)  # rounding of one division
+    assert _bandwidth_and_envelope(path > 0, np.arange(n)) == (1, 4 * n - 3)
+
+
+def test_route_choice_skips_the_reordering_only_where_it_cannot_change_the_choice(monkeypatch):
+    """On the chain with 400 random couplings the lower bounds of the per-frequency routes
+    rule them out: no reordering is computed (and the reason says so); the route is the one
+    the full estimate (reordering, and timing where close) picks."""
+    sys_ = _coupled_chain(150, np.random.default_rng(444), 400)
+    f = np.linspace(0.5, 40.0, 2000)
+    calls = []
+    original = fr.structure
+    monkeypatch.setattr(fr, "structure", lambda A: calls.append(1) or original(A))
+    quick = route_costs(sys_, len(f), s=2j * np.pi * f)
+    assert not calls and "ruled out by lower bounds" in quick.reason
+    monkeypatch.setattr(fr, "pattern_bounds", lambda A: (0, 0.0))    # no bound: full estimate
+    full = route_costs(sys_, len(f), s=2j * np.pi * f)
+    assert calls and "ruled out" not in full.reason
+    assert quick.method == full.method == "modal"
+    for key in ("banded", "sparse"):
+        assert quick.estimates[key] <= full.estimates[key]      # lower bounds of the estimates
+    # a plain chain (600 frequencies, as above) is not ruled out: it is reordered and the
+    # banded route timed
+    chain = _coupled_chain(150, np.random.default_rng(445), 0)
+    calls.clear()
+    monkeypatch.setattr(fr, "pattern_bounds", original_bounds)
+    f = np.linspace(0.5, 40.0, 600)
+    choice = route_costs(chain, len(f), s=2j * np.pi * f)
+    assert calls and "ruled out" not in choice.reason and "timed" in choice.reason
+
+
+original_bounds = fr.pattern_bounds
 
 
 def test_trial_timing_gives_up_on_a_route_that_cannot_win():
