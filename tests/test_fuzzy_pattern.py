@@ -122,7 +122,8 @@ def test_whitened_confidences_are_the_bayes_posterior_of_two_gaussian_classes(tm
 def test_a_diagnoser_file_with_a_bad_metric_is_refused():
     rng = np.random.default_rng(5)
     doc = two_class_diagnoser(np.ones(3), rng.standard_normal((10, 3)), "whitened").to_dict()
-    with pytest.raises(InputError, match="'metric' must be diagonal or whitened, got 'auto'"):
+    with pytest.raises(InputError,
+                       match="'metric' must be diagonal, whitened or shrunk, got 'auto'"):
         FuzzyDiagnoser.from_dict({**doc, "metric": "auto"})
     with pytest.raises(InputError, match="a whitened fuzzy diagnoser needs 'healthy_residuals'"):
         FuzzyDiagnoser.from_dict({**doc, "healthy_residuals": None})
@@ -200,13 +201,13 @@ def test_the_metric_choice_follows_the_cross_validated_log_likelihood(coach, dam
     assert fz.factors == (0.7, 0.6, 0.5, 0.35, 0.2) and fz.curves.shape[1] == 5
     # each metric ranks the training set's faulty cases: severity read at the nearest curve
     # point lies in the curve's range
-    for metric in ("diagonal", "whitened"):
+    for metric in ("diagonal", "whitened", "shrunk"):
         f = FuzzyDiagnoser(inference="pattern", metric=metric).fit(damper_set, coach)
         d = f.diagnose_dataset(damper_set.isel(case=slice(0, 12)))
         sev = [s.severity for x in d for s in x.suspects if s.label != "healthy"
                and "+" not in s.label]
         assert min(sev) >= 0.3 - 1e-12 and max(sev) <= 0.8 + 1e-12
-    with pytest.raises(InputError, match="metric must be one of auto, diagonal, whitened"):
+    with pytest.raises(InputError, match="metric must be one of auto, diagonal, whitened, shrunk"):
         FuzzyDiagnoser(inference="pattern", metric="cosine")
 
 

@@ -115,6 +115,13 @@ def register(sub) -> None:
     add_result_file_argument(p, "save", "save the diagnoser (neural: .pkl, fuzzy: .json; with "
                              "'both', FILE gets .neural.pkl / .fuzzy.json)", legacy="--save")
     _add_neural_output_argument(p)
+    _add_fuzzy_options(p)
+    p.add_argument("--folds", type=int, default=0, metavar="K",
+                   help="calibrate the diagnosers as 'railrig evaluate' does: the temperature "
+                   "of the confidences (and the fuzzy healthy offset) and the 'unknown' "
+                   "threshold fitted on out-of-fold predictions, K folds by operating "
+                   "condition of the training part (default 0: uncalibrated); with --split "
+                   "1,0,0 and the same --seed the saved diagnoser is the one 'evaluate' scores")
     p.add_argument("--rules", action="store_true", help="print the fuzzy rule base")
     p.add_argument("--confusion", action="store_true", help="print confusion matrices")
     p.add_argument("--plot", metavar="FILE", help="confusion matrices on the test set "
@@ -157,15 +164,7 @@ def register(sub) -> None:
     p.add_argument("--members", type=int, default=5,
                    help="networks in the neural ensemble (default 5)")
     _add_neural_output_argument(p)
-    p.add_argument("--fuzzy-inference", choices=("pattern", "rules"), default="pattern",
-                   help="fuzzy inference: 'pattern' (every smooth feature against each fault's "
-                   "curve from the model; default) or 'rules' (a few terms per rule)")
-    p.add_argument("--fuzzy-metric", choices=("auto", "diagonal", "whitened"), default="auto",
-                   help="distance of the pattern inference: 'diagonal' (in units of each "
-                   "feature's healthy scatter), 'whitened' (Mahalanobis, by the shrinkage "
-                   "covariance of the healthy scatter) or 'auto' (default: the one with the "
-                   "smaller cross-validated log-loss on the training set, chosen once on the "
-                   "whole set and kept for the cross-fitting)")
+    _add_fuzzy_options(p)
     p.add_argument("--unknown-below", type=float, default=0.0, metavar="CONFIDENCE",
                    help="an answer whose best confidence is below this also counts as "
                    "unknown (default 0: only the distance test)")
@@ -423,6 +422,25 @@ def _add_neural_output_argument(p) -> None:
                    "healthy mean; 'evaluate' never makes the pairs of its held-out sets)")
 
 
+def _add_fuzzy_options(p) -> None:
+    """The fuzzy diagnoser's options, the same for ``train`` and ``evaluate``."""
+    p.add_argument("--fuzzy-inference", choices=("pattern", "rules"), default="pattern",
+                   help="fuzzy inference: 'pattern' (every smooth feature against each fault's "
+                   "curve from the model; default) or 'rules' (a few terms per rule)")
+    p.add_argument("--fuzzy-metric", choices=("auto", "diagonal", "whitened", "shrunk"),
+                   default="auto",
+                   help="distance of the pattern inference: 'diagonal' (in units of each "
+                   "feature's healthy scatter), 'whitened' (Mahalanobis, by the Ledoit-Wolf "
+                   "covariance of the healthy scatter), 'shrunk' (Mahalanobis, by the healthy "
+                   "correlation shrunk towards the identity by --fuzzy-shrinkage) or 'auto' "
+                   "(default: diagonal or whitened, the one with the smaller out-of-fold "
+                   "log-loss of the cross-fitting, calibrated; without folds a quicker "
+                   "cross-validation inside the fit; chosen once and kept for every fold)")
+    p.add_argument("--fuzzy-shrinkage", type=float, default=0.5, metavar="LAMBDA",
+                   help="shrinkage intensity in (0, 1] of --fuzzy-metric shrunk (1: the "
+                   "diagonal distance; default 0.5)")
+
+
 def _check_superpose(args) -> None:
     if args.superpose_pairs and args.neural_output != "elements":
         raise InputError("--superpose-pairs needs --neural-output elements (a softmax over "
@@ -432,6 +450,8 @@ def _check_superpose(args) -> None:
 def cmd_train(args) -> int:
     from ..diagnosis import FuzzyDiagnoser, NeuralDiagnoser, compare, load_dataset
     from ..diagnosis.dataset import split_by_condition
+    from ..diagnosis.fuzzy import fuzzy_trainer
+    from ..diagnosis.protocol import cross_fit
 
     ds = load_dataset(args.dataset)
     try:
@@ -450,9 +470,23 @@ def cmd_train(args) -> int:
             superpose=args.superpose_pairs).fit(train)
     if "fuzzy" in kinds:
         model = _training_model(args, ds)
-        trainers["fuzzy"] = lambda train: FuzzyDiagnoser().fit(train, model)
+        trainers["fuzzy"] = lambda train: FuzzyDiagnoser(
+            inference=args.fuzzy_inference, metric=args.fuzzy_metric,
+            shrinkage=args.fuzzy_shrinkage).fit(train, model)
+    if args.folds < 0 or args.folds == 1:
+        raise InputError(f"--folds must be 0 (uncalibrated) or at least 2, got {args.folds}")
     with one_thread(blas_only=False):
-        trained = {kind: train(parts["train"]) for kind, train in trainers.items()}
+        trained = {}
+        for kind, trainer in trainers.items():
+            if kind == "fuzzy":  # the trainer evaluate cross-fits (metric chosen once)
+                trainer = fuzzy_trainer(parts["train"], model, args.fuzzy_inference,
+                                        args.fuzzy_metric, args.fuzzy_shrinkage,
+                                        n_folds=args.folds, seed=args.seed)
+            if args.folds:
+                trained[kind], _ = cross_fit(trainer, parts["train"], n_folds=args.folds,
+                                             seed=args.seed)
+            else:
+                trained[kind] = trainer(parts["train"])
         n = {k: int(v.sizes["case"]) for k, v in parts.items()}
         print(f"split by operating condition: train {n['train']}, validation "
               f"{n['validation']}, test {n['test']} cases")
@@ -494,6 +528,7 @@ def cmd_train(args) -> int:
 
 def cmd_evaluate(args) -> int:
     from ..diagnosis import NeuralDiagnoser, load_dataset
+    from ..diagnosis.fuzzy import fuzzy_trainer
     from ..diagnosis.protocol import plot_reliability, run_protocol
 
     train = load_dataset(args.dataset)
@@ -527,8 +562,9 @@ def cmd_evaluate(args) -> int:
             seed=args.seed, n_members=args.members, output=args.neural_output,
             superpose=args.superpose_pairs, exclude_pairs=unseen).fit(t)
     if args.diagnoser in ("fuzzy", "both"):
-        trainers["fuzzy"] = _fuzzy_trainer(train, model, args.fuzzy_inference,
-                                           args.fuzzy_metric)
+        trainers["fuzzy"] = fuzzy_trainer(train, model, args.fuzzy_inference,
+                                          args.fuzzy_metric, args.fuzzy_shrinkage,
+                                          n_folds=args.folds, seed=args.seed)
     with one_thread(blas_only=False):
         result = run_protocol(train, tests, model, trainers=trainers,
                               n_folds=args.folds, seed=args.seed,
@@ -552,24 +588,6 @@ def cmd_evaluate(args) -> int:
             diag.save(path)
             print(f"saved {kind} diagnoser to {path}", file=sys.stderr)
     return 0
-
-
-def _fuzzy_trainer(train, model, inference: str, metric: str):
-    """Trainer of the fuzzy diagnoser for the cross-fitting: with ``metric="auto"`` the
-    distance is chosen once, on the whole training set, and every fold's diagnoser uses the
-    same (a fold choosing otherwise would calibrate another predictor than the final one)."""
-    from ..diagnosis import FuzzyDiagnoser
-
-    if metric != "auto" or inference != "pattern":
-        return lambda t: FuzzyDiagnoser(inference=inference, metric=metric).fit(t, model)
-    final = FuzzyDiagnoser(inference=inference, metric="auto").fit(train, model)
-
-    def trainer(t):
-        if t is train:
-            return final
-        return FuzzyDiagnoser(inference=inference, metric=final.metric).fit(t, model)
-
-    return trainer
 
 
 def _training_model(args, ds):

@@ -67,9 +67,16 @@ training range from 30 %) sits where drifted healthy elements are.
   distance counts one deviation many times, its ``r²`` differences are far too large, and one
   common drift of every damper moves a healthy vehicle most of the way towards a mild
   primary-damper fault, which the whitened distance knows as healthy scatter.
-* ``"auto"``: the one of the two with the smaller cross-validated negative log-likelihood of
-  the training cases' labels (single faults and healthy, each distance at its best
-  temperature; :data:`METRIC_FOLDS` folds by operating condition, the normal behaviour
+* ``"shrunk"``: the Mahalanobis distance under the healthy residuals' second-moment matrix
+  shrunk towards its diagonal, ``Σ(λ) = (1 − λ) S + λ diag(S)`` (J. Schäfer, K. Strimmer,
+  Stat. Appl. Genet. Mol. Biol. 4 (2005) art. 32, target "D"; :func:`shrunk_whitener`),
+  ``λ`` = ``shrinkage`` given (``λ = 1`` is the diagonal distance).  Not chosen by
+  ``"auto"``: measured on two vehicles, no ``λ`` located or calibrated better than the two
+  above in the cross-fitting, though the metric choice's own folds favoured it.
+* ``"auto"``: the one of diagonal and whitened with the smaller cross-validated negative
+  log-likelihood of the training cases' labels (single faults and healthy, each distance at
+  its best calibration, temperature and healthy offset as below;
+  :data:`METRIC_FOLDS` folds by operating condition, the normal behaviour
   refitted without the fold), with the one-standard-error rule (T. Hastie, R. Tibshirani,
   J. Friedman, *The Elements of Statistical Learning*, 2nd ed., Springer 2009, §7.10):
   whitened only where it is better than diagonal by more than the standard error of the
@@ -85,8 +92,13 @@ largest gain ``r_true² − min_ab r_ab²`` of the best pair over the true singl
 among the training set's single-fault cases, and at least 9 (one 3-σ feature).  A pair
 therefore wins only where it explains more than a second pattern ever explained of a single
 fault in training.  The confidences are the firing degrees normalised to sum 1; their
-temperature (:func:`railrig.diagnosis.calibrate`, or the protocol's cross-fitting) turns
-``r²/2`` into ``r²/(2T)``.
+calibration (:func:`railrig.diagnosis.calibrate`, or the protocol's cross-fitting) turns
+``−r²/2`` into ``−r²/(2T)`` and adds a log-prior offset ``b`` to the healthy rule only
+(:func:`railrig.diagnosis.protocol.fit_temperature_offset`; C. Guo, G. Pleiss, Y. Sun,
+K. Q. Weinberger, ICML 2017, §4.2, vector scaling with one bias): the healthy rule's
+distance is to a point (``‖z‖``), each fault's to the nearest point of a curve fitted along
+it, so the two kinds of distance have different offsets, which one temperature cannot
+absorb.
 """
 
 from __future__ import annotations
@@ -106,11 +118,11 @@ from .faults import HEALTHY, Fault, OperatingCondition, Scenario
 from .features import FeatureSet, expected_features
 
 __all__ = ["FuzzyDiagnoser", "trapezoid", "membership", "curve_factors",
-           "healthy_whitener", "METRICS"]
+           "healthy_whitener", "shrunk_whitener", "fuzzy_trainer", "METRICS"]
 
 REFERENCE_FACTOR = 0.5  # the sensitivities are shifts at half the nominal value
 PATTERN_FACTORS = (0.75, 0.6, 0.5, 0.35, 0.2, 0.1)  # points of each fault curve
-METRICS = ("auto", "diagonal", "whitened")  # distance of the pattern inference
+METRICS = ("auto", "diagonal", "whitened", "shrunk")  # distance of the pattern inference
 METRIC_FOLDS = 3  # folds by operating condition of the metric choice (metric="auto")
 PAIR_PENALTY = 9.0  # σ²: the least a second fault must explain more than one (a 3-σ feature)
 WEIGHT_CAP = 10.0  # σ: no single (e.g. a peak that jumps between modes) feature dominates a rule
@@ -175,6 +187,33 @@ def healthy_whitener(residuals: np.ndarray) -> np.ndarray:
     return (V / np.sqrt(np.maximum(w, w.max() * 1e-12))) @ V.T
 
 
+def shrunk_whitener(residuals: np.ndarray, shrinkage: float) -> np.ndarray:
+    """Whitener ``W`` (``W Wᵀ = Σ(λ)⁻¹``, so ``‖(a − b) W‖² = (a − b) Σ⁻¹ (a − b)ᵀ`` for
+    row vectors) of the healthy residual second-moment matrix shrunk towards its diagonal,
+    ``Σ(λ) = (1 − λ) S + λ diag(S)``, ``S = RᵀR/n`` (J. Schäfer, K. Strimmer, Stat. Appl.
+    Genet. Mol. Biol. 4 (2005) art. 32, target "D": the correlations shrunk towards 0, the
+    variances kept).  The residuals are in units of their own rms ``σ_j``, so
+    ``diag(S) = 1`` and ``λ = 1`` is the diagonal distance.
+
+    With ``D = diag(S)``, ``Σ = D^(1/2) A D^(1/2)``, ``A = λ I + (1 − λ) Ṽ s̃² Ṽᵀ`` from the
+    thin SVD ``R D^(−1/2)/√n = Ũ s̃ Ṽᵀ``, and ``A^(−1/2) = λ^(−1/2) (I − Ṽ Ṽᵀ) + Ṽ diag((λ +
+    (1 − λ) s̃²)^(−1/2)) Ṽᵀ`` (outside the span of the residuals ``A`` has eigenvalue
+    ``λ``); ``W = D^(−1/2) A^(−1/2)``."""
+    R = np.atleast_2d(np.asarray(residuals, float))
+    lam = float(shrinkage)
+    if not 0.0 < lam <= 1.0:
+        raise InputError(f"shrinkage must be in (0, 1], got {shrinkage}")
+    if R.shape[0] < 2:
+        raise InputError("the shrunk distance needs at least 2 healthy residuals")
+    d = np.maximum(np.mean(R ** 2, axis=0), 1e-300)
+    _, sv, Vt = np.linalg.svd(R / np.sqrt(d) / np.sqrt(R.shape[0]), full_matrices=False)
+    keep = sv > sv.max() * 1e-10
+    V, sv = Vt[keep].T, sv[keep]
+    root = np.eye(R.shape[1]) / np.sqrt(lam) + (V * ((lam + (1 - lam) * sv ** 2) ** -0.5
+                                                    - lam ** -0.5)) @ V.T
+    return root / np.sqrt(d)[:, None]
+
+
 def _normal_behaviour(X: np.ndarray, D: np.ndarray, groups: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Baseline coefficients, scatter ``σ`` and the leave-one-group-out residuals of the
@@ -228,22 +267,27 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         Calibration temperature of the confidences (1: none).
     inference : {"rules", "pattern"}
         A few terms per rule, or every smooth feature against each fault curve.
-    metric : {"diagonal", "whitened", "auto"}
+    metric : {"diagonal", "whitened", "shrunk", "auto"}
         Distance of the pattern inference (see the module docstring); ``"auto"`` chooses
-        one of the two in :meth:`fit` by cross-validation on the training set.
+        diagonal or whitened in :meth:`fit` by cross-validation on the training set.
+    shrinkage : float
+        Intensity ``λ`` in (0, 1] of the ``"shrunk"`` distance (:func:`shrunk_whitener`).
     """
 
     kind = "fuzzy"
     _built = "built on"
 
     def __init__(self, n_terms: int = 3, temperature: float = 1.0, inference: str = "rules",
-                 metric: str = "diagonal"):
+                 metric: str = "diagonal", shrinkage: float = 0.5):
         if inference not in ("rules", "pattern"):
             raise InputError(f"inference must be 'rules' or 'pattern', got {inference!r}")
         if metric not in METRICS:
             raise InputError(f"metric must be one of {', '.join(METRICS)}, got {metric!r}")
+        if not 0.0 < float(shrinkage) <= 1.0:
+            raise InputError(f"shrinkage must be in (0, 1], got {shrinkage}")
         self.inference = inference
-        self.metric = metric  # after fit(): "diagonal" or "whitened"
+        self.metric = metric  # after fit(): "diagonal", "whitened" or "shrunk"
+        self.shrinkage = float(shrinkage)  # λ of the "shrunk" distance
         self.metric_nll: dict[str, float] = {}  # cross-validated NLL of each (metric="auto")
         self.curves: np.ndarray | None = None  # (n_rules, n_factors, n_features), pattern
         self.factors: tuple[float, ...] = PATTERN_FACTORS  # points of the fault curves
@@ -252,6 +296,8 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         self._curves_t: np.ndarray | None = None
         self.n_terms = int(n_terms)
         self.temperature = float(temperature)  # calibration, see railrig.diagnosis.calibrate
+        # log-prior offset of the healthy class after the temperature (calibration)
+        self.healthy_offset = 0.0
         self.feature_names: list[str] = []
         self.feature_set: dict[str, Any] | None = None
         self.baseline: np.ndarray | None = None  # (3, n_features)
@@ -349,12 +395,14 @@ class FuzzyDiagnoser(RecordingDiagnoser):
     def _choose_metric(self, train: xr.Dataset) -> tuple[str, dict[str, float]]:
         """The distance (diagonal or whitened) with the smaller cross-validated negative
         log-likelihood of the training cases' true labels (single faults and healthy), each
-        at its best temperature: the operating-condition groups are split into
-        :data:`METRIC_FOLDS` folds; per fold the normal behaviour (baseline, σ, healthy
-        residual covariance) is refitted without the fold, the model's fault shifts are
-        rescaled to the fold's σ, and the fold's cases are scored.  Fewer than two groups of
-        healthy cases per fold: diagonal."""
-        from .protocol import fit_temperature
+        at its best calibration (temperature and healthy offset,
+        :func:`~railrig.diagnosis.protocol.fit_temperature_offset`, as the cross-fitting
+        calibrates): the operating-condition groups are split into :data:`METRIC_FOLDS`
+        folds; per fold the normal behaviour (baseline, σ, healthy residual covariance) is
+        refitted without the fold, the model's fault shifts are rescaled to the fold's σ,
+        and the fold's cases are scored.  Fewer than two groups of healthy cases per fold:
+        diagonal."""
+        from .protocol import calibrated_log_confidence, fit_temperature_offset
 
         labels = [str(v) for v in train["label"].values]
         known = self.labels
@@ -382,9 +430,10 @@ class FuzzyDiagnoser(RecordingDiagnoser):
                 L[m][held] = -0.5 * self._single_r2(z, curves, W if m == "whitened" else None)
         per_case = {}
         for m, Lm in L.items():
-            Lm = Lm - Lm.max(axis=1, keepdims=True)
-            q = Lm / fit_temperature(Lm, truth)
-            q = q - np.log(np.exp(q).sum(axis=1, keepdims=True))
+            T, b = fit_temperature_offset(Lm, truth, len(known) - 1)
+            off = np.zeros(len(known))
+            off[-1] = b
+            q = calibrated_log_confidence(Lm, T, off)
             per_case[m] = -q[np.arange(truth.size), truth]
         gain = per_case["diagonal"] - per_case["whitened"]
         se = float(np.std(gain, ddof=1) / np.sqrt(gain.size))
@@ -410,10 +459,12 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         distance: as they are (diagonal) or whitened by the healthy residual covariance."""
         smooth = np.asarray(self.smooth, bool)
         zs = np.atleast_2d(z)[:, smooth]
-        if self.metric != "whitened":
+        if self.metric == "diagonal":
             return zs, self.curves[:, :, smooth]
         if self._whitener is None:
-            self._whitener = healthy_whitener(self.healthy_residuals)
+            self._whitener = healthy_whitener(self.healthy_residuals) \
+                if self.metric == "whitened" else shrunk_whitener(self.healthy_residuals,
+                                                                  self.shrinkage)
             self._curves_t = self.curves[:, :, smooth] @ self._whitener
         return zs @ self._whitener, self._curves_t
 
@@ -476,7 +527,7 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         (n_cases, n_pairs, 2) of the double-fault rules."""
         zs, _ = self._coordinates(z)
         S = np.array([r["sensitivity"] for r in self.rules])[:, np.asarray(self.smooth, bool)]
-        if self.metric == "whitened":
+        if self.metric != "diagonal":
             S = S @ self._whitener  # the shifts at half value, (R, n)
         names = [r["label"] for r in self.rules]
         G = S @ S.T
@@ -521,6 +572,9 @@ class FuzzyDiagnoser(RecordingDiagnoser):
             total = d.sum()
             conf = d / total if total > 0 else np.full(d.shape, 1.0 / d.size)
             conf = temper(conf[None, :], self.temperature)[0]
+            if self.healthy_offset:
+                conf[-1] *= np.exp(self.healthy_offset)
+                conf /= conf.sum()
             sev = []
             for r in self.rules:
                 s = np.asarray(r["sensitivity"])
@@ -551,6 +605,7 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         out = []
         for lg, sv in zip(logits, sev, strict=True):
             logit = lg / T
+            logit[len(self.rules)] += self.healthy_offset  # the healthy column
             conf = np.exp(logit - logit.max())
             conf /= conf.sum()
             order = np.argsort(-conf, kind="stable")
@@ -588,6 +643,7 @@ class FuzzyDiagnoser(RecordingDiagnoser):
                 "feature_set": self.feature_set, "baseline": self.baseline.tolist(),
                 "sigma": self.sigma.tolist(), "rules": self.rules,
                 "reference": self.reference, "temperature": self.temperature,
+                "healthy_offset": self.healthy_offset, "shrinkage": self.shrinkage,
                 "inference": self.inference, "smooth": [bool(v) for v in self.smooth],
                 "pair_penalty": self.pair_penalty, "metric": self.metric,
                 "metric_nll": self.metric_nll, "factors": list(self.factors),
@@ -611,17 +667,22 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         out.rules = list(doc["rules"])
         out.reference = dict(doc.get("reference", {}))
         out.pair_penalty = float(doc.get("pair_penalty", PAIR_PENALTY))
+        out.healthy_offset = float(doc.get("healthy_offset", 0.0))
         metric = doc.get("metric", "diagonal")
         if metric not in METRICS[1:]:
-            raise InputError(f"diagnoser file: 'metric' must be diagonal or whitened, got "
-                             f"{metric!r}")
+            raise InputError(f"diagnoser file: 'metric' must be diagonal, whitened or shrunk, "
+                             f"got {metric!r}")
         out.metric = metric
+        out.shrinkage = float(doc.get("shrinkage", 0.5))
+        if not 0.0 < out.shrinkage <= 1.0:
+            raise InputError(f"diagnoser file: 'shrinkage' must be in (0, 1], got "
+                             f"{out.shrinkage}")
         out.metric_nll = {str(k): float(v) for k, v in (doc.get("metric_nll") or {}).items()}
         out.factors = tuple(float(f) for f in doc.get("factors", PATTERN_FACTORS))
         if doc.get("healthy_residuals") is not None:
             out.healthy_residuals = np.asarray(doc["healthy_residuals"], float)
-        if metric == "whitened" and out.healthy_residuals is None:
-            raise InputError("diagnoser file: a whitened fuzzy diagnoser needs "
+        if metric != "diagonal" and out.healthy_residuals is None:
+            raise InputError(f"diagnoser file: a {metric} fuzzy diagnoser needs "
                              "'healthy_residuals'")
         if doc.get("novelty") is not None:
             from .novelty import NoveltyTest
@@ -634,3 +695,96 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         from ..io import atomic_write_text
 
         atomic_write_text(path, json.dumps(self.to_dict(), indent=1) + "\n")
+
+
+def fuzzy_trainer(train: xr.Dataset, model: Model, inference: str = "pattern",
+                  metric: str = "auto", shrinkage: float = 0.5, *, n_folds: int = 0,
+                  seed: int = 0):
+    """Trainer ``t -> FuzzyDiagnoser`` for the cross-fitting
+    (:func:`railrig.diagnosis.protocol.cross_fit`) of ``railrig train`` and ``railrig
+    evaluate``.
+
+    With ``metric="auto"`` (pattern inference) the distance is chosen once, on the whole
+    training set ``train``, and every fold's diagnoser uses the same (a fold choosing
+    otherwise would calibrate another predictor than the final one).  With ``n_folds ≥ 2``
+    the choice is made on the cross-fitting itself: the out-of-fold predictions of the
+    ``n_folds`` folds (seed ``seed``, the folds the caller's cross-fitting will use) are
+    made with each distance, each calibrated (temperature and healthy offset), and the
+    whitened distance is taken only where its mean out-of-fold log-loss is smaller than the
+    diagonal one's by more than the standard error of the paired difference (the
+    one-standard-error rule, Hastie, Tibshirani, Friedman, 2nd ed., §7.10); the folds'
+    diagnosers are kept, so the caller's cross-fitting refits nothing.  The measured
+    reason: the quicker choice inside :meth:`FuzzyDiagnoser.fit` (the model's curves at
+    the whole set's reference condition rescaled to each fold) is over-optimistic for the
+    whitened distance on the freight wagon.  ``n_folds = 0``: that quicker choice."""
+    if metric != "auto" or inference != "pattern":
+        return lambda t: FuzzyDiagnoser(inference=inference, metric=metric,
+                                        shrinkage=shrinkage).fit(t, model)
+    if n_folds < 2:
+        final = FuzzyDiagnoser(inference=inference, metric="auto").fit(train, model)
+
+        def trainer(t: xr.Dataset) -> FuzzyDiagnoser:
+            if t is train:
+                return final
+            return FuzzyDiagnoser(inference=inference, metric=final.metric).fit(t, model)
+
+        return trainer
+    return _trainer_chosen_by_cross_fitting(train, model, inference, n_folds, seed)
+
+
+def _trainer_chosen_by_cross_fitting(train: xr.Dataset, model: Model, inference: str,
+                                     n_folds: int, seed: int):
+    """See :func:`fuzzy_trainer` (``n_folds ≥ 2``)."""
+    import hashlib
+
+    from .protocol import (
+        LOG_ZERO,
+        calibrated_log_confidence,
+        condition_folds,
+        fit_temperature_offset,
+    )
+
+    def key(t: xr.Dataset) -> str:
+        return hashlib.sha256(np.ascontiguousarray(t["features"].values).tobytes()
+                              + repr(t.sizes["case"]).encode()).hexdigest()
+
+    folds = condition_folds(train, n_folds, seed)
+    truth = [str(v) for v in train["label"].values]
+    fitted: dict[str, dict[str, FuzzyDiagnoser]] = {}
+    loss: dict[str, np.ndarray] = {}
+    for m in ("diagonal", "whitened"):
+        fitted[m] = {key(train): FuzzyDiagnoser(inference=inference, metric=m).fit(train,
+                                                                                     model)}
+        # every answer the diagnoser gives, pairs included, as the cross-fitting calibrates
+        _, labels = fitted[m][key(train)].log_confidences(train.isel(case=slice(0, 1)))
+        col = {lb: i for i, lb in enumerate(labels)}
+        L = np.full((len(truth), len(labels)), LOG_ZERO)
+        for held in folds:
+            rest = train.isel(case=np.setdiff1d(np.arange(len(truth)), held))
+            sub = FuzzyDiagnoser(inference=inference, metric=m).fit(rest, model)
+            fitted[m][key(rest)] = sub
+            Lk, lab_k = sub.log_confidences(train.isel(case=held))
+            for j, lb in enumerate(lab_k):
+                if lb in col:
+                    L[held, col[lb]] = np.maximum(Lk[:, j], LOG_ZERO)
+        rows = np.array([k for k, t in enumerate(truth) if t in col])
+        cols = np.array([col[truth[k]] for k in rows])
+        T, b = fit_temperature_offset(L[rows], cols, col[HEALTHY])
+        off = np.zeros(len(labels))
+        off[col[HEALTHY]] = b
+        q = calibrated_log_confidence(L[rows], T, off)
+        loss[m] = -q[np.arange(rows.size), cols]
+    gain = loss["diagonal"] - loss["whitened"]
+    se = float(np.std(gain, ddof=1) / np.sqrt(gain.size))
+    chosen = "whitened" if gain.mean() > se else "diagonal"
+    nll = {m: float(v.mean()) for m, v in loss.items()}
+    nll["standard_error"] = se
+    for d in fitted[chosen].values():
+        d.metric_nll = dict(nll)
+
+    def trainer(t: xr.Dataset) -> FuzzyDiagnoser:
+        done = fitted[chosen].get(key(t))
+        return done if done is not None else FuzzyDiagnoser(
+            inference=inference, metric=chosen).fit(t, model)
+
+    return trainer

@@ -14,7 +14,10 @@ The protocol
    ``T`` of the confidences (:func:`railrig.diagnosis.evaluation.temper`) is fitted on all
    these out-of-fold predictions by minimising the negative log-likelihood of the true
    labels (:func:`fit_temperature`, Guo et al., ICML 2017, §4.2); for an ensemble these are
-   its averaged probabilities.  The diagnoser trained on the whole set keeps ``T``.  The
+   its averaged probabilities.  For the fuzzy diagnoser (a diagnoser with a
+   ``healthy_offset``) a log-prior offset ``b`` of the healthy class is fitted with ``T``
+   (:func:`fit_temperature_offset`: ``softmax(L/T + b e_healthy)``, two parameters).  The
+   diagnoser trained on the whole set keeps ``T`` (and ``b``).  The
    same folds set the threshold of the "unknown" distance test
    (:class:`~railrig.diagnosis.novelty.NoveltyTest`): the ``1 − α`` quantile of the
    out-of-fold distances to the class each fold's diagnoser named, ``α`` the stated
@@ -59,7 +62,8 @@ from .evaluation import Diagnosis, faulty_elements
 from .faults import HEALTHY
 from .novelty import FALSE_ALARM, NoveltyTest
 
-__all__ = ["calibrate", "fit_temperature", "cross_fit", "CrossFit", "condition_folds",
+__all__ = ["calibrate", "fit_temperature", "fit_temperature_offset",
+           "calibrated_log_confidence", "cross_fit", "CrossFit", "condition_folds",
            "expected_calibration_error", "ece_sampling", "distinguishability", "score",
            "score_novel", "HeldOutScore", "NovelScore", "run_protocol", "ProtocolResult",
            "plot_reliability", "DISTINGUISH_SIGMAS", "pair_distinguishability"]
@@ -118,6 +122,69 @@ def fit_temperature(log_confidence: np.ndarray, truth_column: np.ndarray) -> flo
     return float(math.exp(best))
 
 
+OFFSET_BOUND = 50.0  # |b| of the healthy offset: e^50 is beyond any confidence we print
+
+
+def calibrated_log_confidence(log_confidence: np.ndarray, temperature: float,
+                              offset: np.ndarray | None = None) -> np.ndarray:
+    """``ln softmax(L / T + b)`` row by row: temperature ``T`` and a per-class log-prior
+    offset ``b`` (vector scaling with the weights tied to ``1/T``: C. Guo, G. Pleiss, Y.
+    Sun, K. Q. Weinberger, ICML 2017, §4.2, "vector scaling"; ``b = 0``: temperature
+    scaling)."""
+    z = np.asarray(log_confidence, float) / float(temperature)
+    if offset is not None:
+        z = z + np.asarray(offset, float)[None, :]
+    z = z - np.max(z, axis=1, keepdims=True)
+    return z - np.log(np.exp(z).sum(axis=1, keepdims=True))
+
+
+def fit_temperature_offset(log_confidence: np.ndarray, truth_column: np.ndarray,
+                           offset_column: int) -> tuple[float, float]:
+    """Temperature ``T`` and one log-prior offset ``b`` of the class ``offset_column``
+    minimising the mean negative log-likelihood of the true labels,
+    ``−mean ln softmax(L / T + b e_h)[truth]`` (two parameters; Guo et al., ICML 2017,
+    §4.2, vector scaling restricted to one bias): for the fuzzy diagnoser, ``h`` is the
+    healthy class, whose distance ``‖z‖`` to the origin has another scale than the
+    distances to the fault curves (the nearest point of a curve, fitted along it).
+
+    The negative log-likelihood is convex in ``(1/T, b)`` (a log-sum-exp of functions
+    linear in them minus a linear one), so the minimum found from the temperature-only fit
+    (:func:`fit_temperature`, which also handles the sharp limit of an all-right set) is the
+    global one.  ``b`` is bounded by :data:`OFFSET_BOUND`.  Two parameters on hundreds of
+    out-of-fold cases cannot over-fit (about ``1/n`` of optimism in the log-loss per
+    parameter: Akaike's correction, Hastie, Tibshirani, Friedman, *The Elements of
+    Statistical Learning*, 2nd ed., Springer 2009, §7.5, eq. 7.27).
+
+    Returns
+    -------
+    (temperature, offset)
+    """
+    from scipy.optimize import minimize
+
+    L = np.asarray(log_confidence, float)
+    cols = np.asarray(truth_column, int)
+    T0 = fit_temperature(L, cols)
+    if not np.any(cols == offset_column) or np.all(cols == offset_column):
+        return T0, 0.0  # the offset of a class absent (or alone) is not identified
+    if np.all(np.argmax(L, axis=1) == cols):
+        return T0, 0.0  # every answer right: no finite optimum, T0 is the Laplace cap
+    rows = np.arange(len(cols))
+    e = np.zeros(L.shape[1])
+
+    def nll(x: np.ndarray) -> float:
+        e[offset_column] = x[1]
+        Q = calibrated_log_confidence(L, 1.0 / x[0], e)
+        return float(-np.mean(np.maximum(Q[rows, cols], -690.0)))
+
+    lo = 1.0 / 1e4
+    res = minimize(nll, np.array([1.0 / T0, 0.0]), method="L-BFGS-B",
+                   bounds=[(lo, 1.0 / 0.05), (-OFFSET_BOUND, OFFSET_BOUND)])
+    beta, b = (float(v) for v in res.x)
+    if nll(res.x) > nll(np.array([1.0 / T0, 0.0])):
+        return T0, 0.0
+    return 1.0 / beta, b
+
+
 def calibrate(diagnoser, ds: xr.Dataset) -> float:
     """Fit the temperature of ``diagnoser``'s confidences on ``ds`` (a calibration set of
     conditions it was not trained on) by minimising the negative log-likelihood of the true
@@ -130,8 +197,18 @@ def calibrate(diagnoser, ds: xr.Dataset) -> float:
     if not rows:
         raise InputError("calibration set has no case with a label the diagnoser knows")
     cols = np.array([labels.index(truth[k]) for k in rows])
-    diagnoser.temperature = fit_temperature(L[rows], cols)
+    _set_calibration(diagnoser, L[rows], cols, labels)
     return diagnoser.temperature
+
+
+def _set_calibration(diagnoser, L: np.ndarray, cols: np.ndarray, labels) -> None:
+    """The temperature, and for a diagnoser with a ``healthy_offset`` (the fuzzy one) also
+    that offset (:func:`fit_temperature_offset`)."""
+    if hasattr(diagnoser, "healthy_offset") and HEALTHY in labels:
+        diagnoser.temperature, diagnoser.healthy_offset = fit_temperature_offset(
+            L, cols, list(labels).index(HEALTHY))
+    else:
+        diagnoser.temperature = fit_temperature(L, cols)
 
 
 LOG_ZERO = math.log(1e-300)  # log confidence of a class a fold's diagnoser never saw
@@ -210,8 +287,8 @@ def cross_fit(trainer: Callable[[xr.Dataset], Any], train: xr.Dataset, *, n_fold
         test = NoveltyTest().fit(F[rest], p[rest], v[rest], [truth[k] for k in rest])
         dist[held] = test.distance(F[held], p[held], v[held], named)
     rows = np.array([k for k, t in enumerate(truth) if t in col])
-    temperature = fit_temperature(L[rows], np.array([col[truth[k]] for k in rows]))
-    final.temperature = temperature
+    _set_calibration(final, L[rows], np.array([col[truth[k]] for k in rows]), labels)
+    temperature = final.temperature
     novelty = NoveltyTest().fit(F, p, v, truth)
     threshold = novelty.set_threshold(dist, false_alarm)
     final.novelty = novelty
