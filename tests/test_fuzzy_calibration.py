@@ -178,7 +178,7 @@ def test_train_saves_the_diagnoser_evaluate_scores(damper_set, tmp_path, capsys)
                  "--save", str(tmp_path / "ev")])
     assert code == 0, capsys.readouterr().err
     code = main(["train", str(a), "--diagnoser", "fuzzy", "--split", "1,0,0", "--folds", "3",
-                 "--save", str(tmp_path / "tr.json")])
+                 "--fuzzy-inference", "pattern", "--save", str(tmp_path / "tr.json")])
     assert code == 0, capsys.readouterr().err
     ev = json.loads((tmp_path / "ev" / "fuzzy.json").read_text())
     tr = json.loads((tmp_path / "tr.json").read_text())
@@ -201,10 +201,14 @@ def test_train_saves_the_diagnoser_evaluate_scores(damper_set, tmp_path, capsys)
                                [[c for _, c in x] for x in again], atol=1e-12)
     # without --folds train saves the uncalibrated diagnoser
     assert main(["train", str(a), "--diagnoser", "fuzzy", "--split", "1,0,0", "--save",
-                 str(tmp_path / "raw.json")]) == 0
+                 str(tmp_path / "raw.json"), "--fuzzy-inference", "pattern"]) == 0
     raw = json.loads((tmp_path / "raw.json").read_text())
     assert raw["temperature"] == 1.0 and raw["healthy_offset"] == 0.0
     assert raw["metric"] in ("diagonal", "whitened")
+    # the rules inference (train's default) uses no distance: saved as diagonal, loadable
+    assert main(["train", str(a), "--diagnoser", "fuzzy", "--split", "1,0,0", "--save",
+                 str(tmp_path / "rules.json")]) == 0
+    assert D.load_diagnoser(str(tmp_path / "rules.json")).metric == "diagonal"
     assert main(["train", str(a), "--folds", "1"]) == 2
     assert "--folds must be 0 (uncalibrated) or at least 2" in capsys.readouterr().err
 

@@ -115,13 +115,14 @@ def register(sub) -> None:
     add_result_file_argument(p, "save", "save the diagnoser (neural: .pkl, fuzzy: .json; with "
                              "'both', FILE gets .neural.pkl / .fuzzy.json)", legacy="--save")
     _add_neural_output_argument(p)
-    _add_fuzzy_options(p)
+    _add_fuzzy_options(p, inference="rules")
     p.add_argument("--folds", type=int, default=0, metavar="K",
                    help="calibrate the diagnosers as 'railrig evaluate' does: the temperature "
                    "of the confidences (and the fuzzy healthy offset) and the 'unknown' "
                    "threshold fitted on out-of-fold predictions, K folds by operating "
                    "condition of the training part (default 0: uncalibrated); with --split "
-                   "1,0,0 and the same --seed the saved diagnoser is the one 'evaluate' scores")
+                   "1,0,0, --fuzzy-inference pattern and the same --seed the saved fuzzy "
+                   "diagnoser is the one 'evaluate' scores")
     p.add_argument("--rules", action="store_true", help="print the fuzzy rule base")
     p.add_argument("--confusion", action="store_true", help="print confusion matrices")
     p.add_argument("--plot", metavar="FILE", help="confusion matrices on the test set "
@@ -422,11 +423,14 @@ def _add_neural_output_argument(p) -> None:
                    "healthy mean; 'evaluate' never makes the pairs of its held-out sets)")
 
 
-def _add_fuzzy_options(p) -> None:
-    """The fuzzy diagnoser's options, the same for ``train`` and ``evaluate``."""
-    p.add_argument("--fuzzy-inference", choices=("pattern", "rules"), default="pattern",
+def _add_fuzzy_options(p, inference: str = "pattern") -> None:
+    """The fuzzy diagnoser's options, the same for ``train`` and ``evaluate`` (``train``
+    keeps its documented default inference, the rules)."""
+    p.add_argument("--fuzzy-inference", choices=("pattern", "rules"), default=inference,
                    help="fuzzy inference: 'pattern' (every smooth feature against each fault's "
-                   "curve from the model; default) or 'rules' (a few terms per rule)")
+                   "curve from the model) or 'rules' (a few terms per rule); default "
+                   f"{inference!r}" + ("" if inference == "pattern" else
+                                       " ('railrig evaluate' uses 'pattern')"))
     p.add_argument("--fuzzy-metric", choices=("auto", "diagonal", "whitened", "shrunk"),
                    default="auto",
                    help="distance of the pattern inference: 'diagonal' (in units of each "

@@ -386,6 +386,8 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         self.pair_penalty = PAIR_PENALTY
         self.healthy_residuals = (resid / self.sigma)[:, smooth]
         self._whitener = self._curves_t = None
+        if self.inference == "rules" and self.metric == "auto":
+            self.metric = "diagonal"  # the rules use no distance: nothing to choose
         if self.inference == "pattern":
             if self.metric == "auto":
                 self.metric, self.metric_nll = self._choose_metric(train)

@@ -153,7 +153,7 @@ def fit_temperature_offset(log_confidence: np.ndarray, truth_column: np.ndarray,
     global one.  ``b`` is bounded by :data:`OFFSET_BOUND`.  Two parameters on hundreds of
     out-of-fold cases cannot over-fit (about ``1/n`` of optimism in the log-loss per
     parameter: Akaike's correction, Hastie, Tibshirani, Friedman, *The Elements of
-    Statistical Learning*, 2nd ed., Springer 2009, §7.5, eq. 7.27).
+    Statistical Learning*, 2nd ed., Springer 2009, §7.5, AIC).
 
     Returns
     -------
