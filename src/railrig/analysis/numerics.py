@@ -10,6 +10,23 @@ the original one.  Mechanical state matrices mix translations and rotations, con
 of 1e9 N/m and masses of tonnes, and servo-hydraulic actuators reach ``|A| ~ 1e12``; unbalanced,
 the Schur route of the frequency response loses about six digits on the coach.
 
+LAPACK ``gebal`` (3.5 and later, job ``'S'``) sweeps ``i = 1 … n`` until a whole sweep changes
+nothing: with ``c`` and ``r`` the 2-norms of column and row ``i`` of the current matrix (the
+diagonal included) it finds the power of two ``f`` with ``c f`` and ``r / f`` closest (the
+loops ``c < r/2: f ← 2f`` and ``c/2 ≥ r: f ← f/2``, guarded against over- and underflow with the
+column's and the row's largest moduli), and scales row ``i`` by ``1/f`` and column ``i`` by ``f``
+only when ``c f + r / f < 0.95 (c + r)`` (Parlett & Reinsch 1969; LAPACK ``dgebal.f``).  Each
+step uses the scaling of the steps before it (Gauss–Seidel order), and every scaling is exact,
+so the current matrix is ``A_ji s_i / s_j`` entry by entry.  gebal reads every row with a stride
+of ``n`` (column-major storage) three times a sweep: at 3 000 states (72 MB) that is 0.7 s of
+the frequency response on one thread.  State matrices of vehicles are sparse (2 % non-zeros at
+3 000 states), so for large sparse ``A`` :func:`balancing_scale` runs the same sweeps over the
+non-zeros of each row and column (CSR and CSC copies) with the norms taken from the unscaled
+entries and the current scale, the same decisions in the same order: the same scale as gebal
+whenever no norm falls within rounding of a decision threshold (measured: identical on the
+1 020-, 1 080- and 3 000-state benchmark models; 0.75 → 0.16 s at 3 000 states, while at about
+1 000 states gebal's 12–23 ms beat the sparse sweeps' 30–49 ms of Python per-row work).
+
 Schur eigenvalues
 -----------------
 A real Schur form ``A = Z T Zᵀ`` has ``T`` quasi-triangular: 1×1 diagonal blocks (real
@@ -28,9 +45,11 @@ threaded against 2.7 s on one thread; the time-response chunks 1.5–2× faster 
 from __future__ import annotations
 
 import contextlib
+import math
 
 import numpy as np
 import scipy.linalg as sla
+import scipy.sparse as sp
 
 from ..equations.statespace import StateSpace
 from ..errors import AnalysisError
@@ -38,18 +57,37 @@ from ..errors import AnalysisError
 __all__ = ["balancing_scale", "balanced", "schur_eigenvalues", "one_thread"]
 
 
-def balancing_scale(A: np.ndarray) -> np.ndarray:
+#: Smallest state count for which :func:`balancing_scale` runs the sweeps over the non-zeros
+#: (with at most ``_SPARSE_BALANCE_DENSITY`` of the entries non-zero): gebal took 12–23 ms at
+#: 1 020–1 080 states against 30–49 ms of the sparse sweeps (about 10 µs of Python per row and
+#: sweep), 0.75 s at 3 000 states against 0.16 s, one BLAS thread (see the module)
+_SPARSE_BALANCE_STATES = 2000
+_SPARSE_BALANCE_DENSITY = 0.1
+#: Moduli between which a sum of squares of up to 10⁸ terms neither overflows nor underflows
+_SQUARE_SAFE = (2.0 ** -500, 2.0 ** 500)
+
+
+def balancing_scale(A: np.ndarray, route: str = "auto") -> np.ndarray:
     """The diagonal ``S`` (powers of two) of the balancing similarity ``S⁻¹ A S``.
 
     Parameters
     ----------
     A : ndarray, shape (n, n)
         A real square matrix with finite entries.
+    route : {"auto", "lapack", "sparse"}
+        ``"lapack"``: LAPACK gebal (``scipy.linalg.matrix_balance`` without permutation);
+        ``"sparse"``: gebal's sweeps over the non-zeros of ``A`` (see the module);
+        ``"auto"``: the sparse sweeps at 2 000 states and more with at most 10 % non-zeros.
 
     Returns
     -------
     ndarray, shape (n,)
         The diagonal of ``S`` (dimensionless powers of two, so the similarity is exact).
+
+    Raises
+    ------
+    AnalysisError
+        When ``route`` is unknown, or (sparse sweeps) ``A`` has non-finite entries.
 
     Examples
     --------
@@ -62,12 +100,82 @@ def balancing_scale(A: np.ndarray) -> np.ndarray:
     >>> Ab = A / s[:, None] * s[None, :]
     >>> bool(abs(Ab[0, 1]) < 1e3)
     True
+    >>> bool(np.array_equal(balancing_scale(A, route="sparse"), s))
+    True
     """
+    if route not in ("auto", "lapack", "sparse"):
+        raise AnalysisError(f"balancing route '{route}': expected 'auto', 'lapack' or 'sparse'")
     A = np.asarray(A, dtype=float)
-    if A.shape[0] == 0:
+    n = A.shape[0]
+    if n == 0:
         return np.ones(0)
+    if route == "auto":
+        sparse = (n >= _SPARSE_BALANCE_STATES
+                  and np.count_nonzero(A) <= _SPARSE_BALANCE_DENSITY * A.size)
+        route = "sparse" if sparse else "lapack"
+    if route == "sparse":
+        return _sparse_balancing_scale(A)
     _, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
     return np.asarray(scale, dtype=float)
+
+
+def _norm(x: np.ndarray, largest: float) -> float:
+    """The 2-norm of the non-negative ``x`` whose largest entry is ``largest``."""
+    lo, hi = _SQUARE_SAFE
+    if lo < largest < hi:
+        return math.sqrt(float(np.dot(x, x)))
+    if largest == 0.0:
+        return 0.0
+    y = x / largest
+    return largest * math.sqrt(float(np.dot(y, y)))
+
+
+def _sparse_balancing_scale(A: np.ndarray) -> np.ndarray:
+    """LAPACK gebal's scale (job 'S', no permutation) by its sweeps over the non-zeros."""
+    if not np.all(np.isfinite(A)):
+        raise AnalysisError("balancing: the matrix has non-finite entries")
+    n = A.shape[0]
+    R = sp.csr_matrix(A)
+    K = R.tocsc()
+    rows = np.split(np.abs(R.data), R.indptr[1:-1])
+    row_cols = np.split(R.indices, R.indptr[1:-1])
+    cols = np.split(np.abs(K.data), K.indptr[1:-1])
+    col_rows = np.split(K.indices, K.indptr[1:-1])
+    # LAPACK's thresholds: sfmin1 = safe minimum / precision (dlamch 'S' / 'P'), radix 2
+    sfmin1 = np.finfo(float).tiny / np.finfo(float).eps
+    sfmax1 = 1.0 / sfmin1
+    sfmin2 = 2.0 * sfmin1
+    sfmax2 = 1.0 / sfmin2
+    d = np.ones(n)
+    changed = True
+    while changed:
+        changed = False
+        for i in range(n):
+            if not len(cols[i]) or not len(rows[i]):
+                continue            # c = 0 or r = 0: gebal skips the row
+            di = float(d[i])
+            x = cols[i] / d[col_rows[i]]            # column i of the current matrix, / d_i
+            y = rows[i] * d[row_cols[i]]            # row i of the current matrix, · d_i
+            ca, ra = float(x.max()), float(y.max())
+            c, r = _norm(x, ca) * di, _norm(y, ra) / di
+            ca, ra = ca * di, ra / di
+            if c == 0.0 or r == 0.0:
+                continue
+            g, f, total = r / 2.0, 1.0, c + r
+            while c < g and max(f, c, ca) < sfmax2 and min(r, g, ra) > sfmin2:
+                f, c, ca, r, g, ra = 2.0 * f, 2.0 * c, 2.0 * ca, r / 2.0, g / 2.0, ra / 2.0
+            g = c / 2.0
+            while g >= r and max(r, ra) < sfmax2 and min(f, c, g, ca) > sfmin2:
+                f, c, g, ca, r, ra = f / 2.0, c / 2.0, g / 2.0, ca / 2.0, 2.0 * r, 2.0 * ra
+            if c + r >= 0.95 * total:
+                continue
+            if f < 1.0 and di < 1.0 and f * di <= sfmin1:
+                continue
+            if f > 1.0 and di > 1.0 and di >= sfmax1 / f:
+                continue
+            d[i] = di * f
+            changed = True
+    return d
 
 
 def balanced(system: StateSpace, scale: np.ndarray | None = None) -> StateSpace:
