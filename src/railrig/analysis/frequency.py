@@ -11,7 +11,8 @@ feed-through ``D1`` (outputs that depend on ``u'``, e.g. the force of a damper o
 base) is included exactly.  Phase is ``arg H`` in degrees, positive when the output leads
 the input, unwrapped along frequency.
 
-Numerical routes (every one on the balanced system, LAPACK gebal, except ``"direct"``):
+Numerical routes (every one on the balanced system, LAPACK gebal or its sweeps over the non-zeros
+of a large sparse A, :mod:`railrig.analysis.numerics`, except ``"direct"``):
 
 ``"modal"``
     ``A = V Λ V⁻¹`` once (one LAPACK geev with left and right vectors, kept in LAPACK's real
@@ -1646,7 +1647,7 @@ DERIVE_LEFT_VECTORS = True
 
 def modal_form(sys_: StateSpace, derive_left: bool | None = None
                ) -> tuple[ModalForm, StateSpace]:
-    """The :class:`ModalForm` of the balanced ``sys_`` (LAPACK gebal, see
+    """The :class:`ModalForm` of the balanced ``sys_`` (gebal's scale, see
     :mod:`railrig.analysis.numerics`), and that balanced system.  With ``derive_left``
     (default ``DERIVE_LEFT_VECTORS``) and ``sys_.A`` the plain companion form of the model's
     symmetric M, C, K (:func:`railrig.equations.companion.companion_form`), geev computes the
