@@ -63,8 +63,10 @@ __all__ = ["balancing_scale", "balanced", "schur_eigenvalues", "one_thread"]
 #: sweep), 0.75 s at 3 000 states against 0.16 s, one BLAS thread (see the module)
 _SPARSE_BALANCE_STATES = 2000
 _SPARSE_BALANCE_DENSITY = 0.1
-#: Moduli between which a sum of squares of up to 10⁸ terms neither overflows nor underflows
-_SQUARE_SAFE = (2.0 ** -500, 2.0 ** 500)
+#: Largest moduli between which the plain sum of squares is safe: below 2⁴⁸⁰ a sum of up to
+#: 2⁴⁰ squares stays below 2¹⁰⁰⁰ (no overflow); above 2⁻⁵⁰⁰ the largest square is a normal
+#: number, and the squares that underflow are below 2⁻⁷⁴ of it (under the sum's rounding)
+_SQUARE_SAFE = (2.0 ** -500, 2.0 ** 480)
 
 
 def balancing_scale(A: np.ndarray, route: str = "auto") -> np.ndarray:
