@@ -118,7 +118,8 @@ from .faults import HEALTHY, Fault, OperatingCondition, Scenario
 from .features import FeatureSet, expected_features
 
 __all__ = ["FuzzyDiagnoser", "trapezoid", "membership", "curve_factors",
-           "healthy_whitener", "shrunk_whitener", "fuzzy_trainer", "METRICS"]
+           "healthy_whitener", "shrunk_whitener", "fuzzy_trainer", "METRICS",
+           "tail_distance", "student_t_log_density", "choose_tail", "TAIL_GRID"]
 
 REFERENCE_FACTOR = 0.5  # the sensitivities are shifts at half the nominal value
 PATTERN_FACTORS = (0.75, 0.6, 0.5, 0.35, 0.2, 0.1)  # points of each fault curve
@@ -127,6 +128,39 @@ METRIC_FOLDS = 3  # folds by operating condition of the metric choice (metric="a
 PAIR_PENALTY = 9.0  # σ²: the least a second fault must explain more than one (a 3-σ feature)
 WEIGHT_CAP = 10.0  # σ: no single (e.g. a peak that jumps between modes) feature dominates a rule
 TERMS = ("decreased", "normal", "increased")
+TAIL_DEFAULT: float | str = "auto"  # fuzzy_trainer's ν: searched by the cross-fitting
+# ν (σ²) of the Student-t rule likelihood searched by the cross-fitting (a log grid, 1 to
+# 10⁴ in steps of √10) and ∞, the Gaussian rule
+TAIL_GRID = (*(float(10 ** (k / 2)) for k in range(8, -1, -1)),)
+
+
+def tail_distance(r2: np.ndarray, nu: float) -> np.ndarray:
+    """``g_ν(r²) = ν ln(1 + r²/ν)``, the squared distance of the Student-t rule likelihood
+    (``g_∞(r²) = r²``, the Gaussian rule; ``g_ν(r²) ≤ r²``, growing like ``ν ln r²`` for
+    ``r² ≫ ν``).  ``r²`` = ∞ stays ∞."""
+    r2 = np.asarray(r2, float)
+    if not nu > 0:
+        raise InputError(f"the tail parameter nu must be > 0 (inf: Gaussian), got {nu}")
+    if np.isinf(nu):
+        return r2.copy()
+    with np.errstate(invalid="ignore"):
+        return np.where(np.isinf(r2), np.inf, nu * np.log1p(r2 / nu))
+
+
+def student_t_log_density(r2: np.ndarray, nu: float, dim: int) -> np.ndarray:
+    """Log density of the ``dim``-variate Student-t distribution with ``ν`` degrees of
+    freedom and identity scale at squared distance ``r²`` from its centre,
+    ``ln Γ((ν + d)/2) − ln Γ(ν/2) − (d/2) ln(νπ) − ((ν + d)/2) ln(1 + r²/ν)``
+    (K. L. Lange, R. J. A. Little, J. M. G. Taylor, JASA 84 (1989) 881–896, eq. 1);
+    ``ν = ∞``: the Gaussian ``−(d/2) ln 2π − r²/2``."""
+    from scipy.special import gammaln
+
+    r2 = np.asarray(r2, float)
+    d = float(dim)
+    if np.isinf(nu):
+        return -0.5 * d * np.log(2 * np.pi) - 0.5 * r2
+    return (gammaln(0.5 * (nu + d)) - gammaln(0.5 * nu) - 0.5 * d * np.log(nu * np.pi)
+            - 0.5 * (nu + d) * np.log1p(r2 / nu))
 
 
 def trapezoid(x: np.ndarray, a: float, b: float, c: float, d: float) -> np.ndarray:
@@ -305,6 +339,10 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         self.rules: list[dict[str, Any]] = []
         self.reference: dict[str, float] = {}
         self.pair_penalty = PAIR_PENALTY  # σ², fitted by fit() for the pattern inference
+        self.tail = np.inf  # ν (σ²) of the Student-t rule likelihood; ∞: Gaussian rules
+        self.tail_nll: dict[str, float] = {}  # out-of-fold log-loss of each ν searched
+        # (r_true², min_pair r_ab²) of the training single faults: the penalty at any ν
+        self._pair_gains: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def labels(self) -> list[str]:
@@ -394,6 +432,27 @@ class FuzzyDiagnoser(RecordingDiagnoser):
             self.pair_penalty = self._fitted_pair_penalty(train)
         return self
 
+    def set_tail(self, nu: float) -> FuzzyDiagnoser:
+        """Use the Student-t rule likelihood with ``ν = nu`` (σ²; ∞: Gaussian) and refit the
+        pair penalty in its units (needs the fitted diagnoser's training gains)."""
+        nu = float(nu)
+        tail_distance(np.zeros(1), nu)  # checks ν > 0
+        self.tail = nu
+        if self._pair_gains is not None:
+            self.pair_penalty = self._penalty_at(nu)
+        return self
+
+    def _penalty_at(self, nu: float) -> float:
+        """The pair penalty at ``ν``: ``max(g_ν(9), max (g_ν(r_true²) − g_ν(min r_ab²)))``
+        over the training single faults (module docstring)."""
+        floor = float(tail_distance(np.array(PAIR_PENALTY), nu))
+        if self._pair_gains is None:
+            return floor
+        rt, rp = self._pair_gains
+        gain = tail_distance(rt, nu) - tail_distance(rp, nu)
+        gain = gain[np.isfinite(gain)]
+        return float(max(floor, gain.max())) if gain.size else floor
+
     def _choose_metric(self, train: xr.Dataset) -> tuple[str, dict[str, float]]:
         """The distance (diagonal or whitened) with the smaller cross-validated negative
         log-likelihood of the training cases' true labels (single faults and healthy), each
@@ -476,19 +535,19 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         candidates, and at least :data:`PAIR_PENALTY` (see the module docstring)."""
         labels = [str(v) for v in train["label"].values]
         single = np.array([lab in self.labels[:-1] for lab in labels])
+        self._pair_gains = None
         if not single.any():
-            return PAIR_PENALTY
+            return self._penalty_at(self.tail)
         z = self.normalised(train["features"].values[single], train["payload_kg"].values[single],
                             train["speed_m_s"].values[single])
         dist, _ = self._pattern(z)
         names, pd, _ = self._pairs(z)
         if not names:
-            return PAIR_PENALTY
+            return self._penalty_at(self.tail)
         true = np.array([self.labels.index(lab) for lab, s in zip(labels, single, strict=True)
                          if s])
-        gain = dist[np.arange(true.size), true] ** 2 - np.min(pd ** 2, axis=1)
-        gain = gain[np.isfinite(gain)]
-        return float(max(PAIR_PENALTY, gain.max())) if gain.size else PAIR_PENALTY
+        self._pair_gains = (dist[np.arange(true.size), true] ** 2, np.min(pd ** 2, axis=1))
+        return self._penalty_at(self.tail)
 
     def _check(self) -> None:
         if not self.rules:
@@ -559,9 +618,17 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         labels: single faults, healthy, then pairs."""
         dist, sev = self._pattern(z)
         names, pd, ps = self._pairs(z)
-        logit = np.hstack([-0.5 * dist ** 2, -0.5 * (pd ** 2 + self.pair_penalty)])
+        logit = self._logits_at(dist ** 2, pd ** 2, self.tail, self.pair_penalty)
         severity = np.hstack([sev, ps[:, :, 0] if names else np.zeros((z.shape[0], 0))])
         return logit, severity, self.labels + names
+
+    @staticmethod
+    def _logits_at(r2: np.ndarray, pair_r2: np.ndarray, nu: float, penalty: float
+                   ) -> np.ndarray:
+        """Log firing degrees ``−g_ν(r²)/2`` of the single rules and healthy and
+        ``−(g_ν(r_ab²) + P)/2`` of the pairs (module docstring)."""
+        return np.hstack([-0.5 * tail_distance(r2, nu),
+                          -0.5 * (tail_distance(pair_r2, nu) + penalty)])
 
     def _rank_many(self, F, payload, speed) -> list[Diagnosis]:
         z = self.normalised(F, payload, speed)
@@ -600,6 +667,15 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         deg = self.firing(z)
         with np.errstate(divide="ignore"):
             return np.log(deg / deg.sum(axis=1, keepdims=True)), self.labels
+
+    def _squared_distances(self, ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray, list[str]]:
+        """Squared distances ``r²`` to the single rules and healthy, ``r_ab²`` to the pairs
+        (no penalty) and the labels, for the Student-t search of the cross-fitting."""
+        z = self.normalised(ds["features"].values, ds["payload_kg"].values,
+                            ds["speed_m_s"].values)
+        dist, _ = self._pattern(z)
+        names, pd, _ = self._pairs(z)
+        return dist ** 2, pd ** 2, self.labels + names
 
     def _rank_pattern(self, z: np.ndarray) -> list[Diagnosis]:
         logits, sev, labels = self._pattern_logits(z)
@@ -648,6 +724,8 @@ class FuzzyDiagnoser(RecordingDiagnoser):
                 "healthy_offset": self.healthy_offset, "shrinkage": self.shrinkage,
                 "inference": self.inference, "smooth": [bool(v) for v in self.smooth],
                 "pair_penalty": self.pair_penalty, "metric": self.metric,
+                "tail": None if np.isinf(self.tail) else self.tail,
+                "tail_nll": self.tail_nll,
                 "metric_nll": self.metric_nll, "factors": list(self.factors),
                 "healthy_residuals": None if self.healthy_residuals is None
                 else self.healthy_residuals.tolist(),
@@ -670,6 +748,16 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         out.reference = dict(doc.get("reference", {}))
         out.pair_penalty = float(doc.get("pair_penalty", PAIR_PENALTY))
         out.healthy_offset = float(doc.get("healthy_offset", 0.0))
+        tail = doc.get("tail")
+        try:
+            out.tail = np.inf if tail is None else float(tail)
+        except (TypeError, ValueError) as err:
+            raise InputError(f"diagnoser file: 'tail' must be a number > 0 or null, got "
+                             f"{tail!r}") from err
+        if not out.tail > 0:
+            raise InputError(f"diagnoser file: 'tail' must be a number > 0 or null, got "
+                             f"{tail!r}")
+        out.tail_nll = {str(k): float(v) for k, v in (doc.get("tail_nll") or {}).items()}
         metric = doc.get("metric", "diagonal")
         if metric not in METRICS[1:]:
             raise InputError(f"diagnoser file: 'metric' must be diagonal, whitened or shrunk, "
@@ -701,7 +789,7 @@ class FuzzyDiagnoser(RecordingDiagnoser):
 
 def fuzzy_trainer(train: xr.Dataset, model: Model, inference: str = "pattern",
                   metric: str = "auto", shrinkage: float = 0.5, *, n_folds: int = 0,
-                  seed: int = 0):
+                  seed: int = 0, tail: float | str = TAIL_DEFAULT):
     """Trainer ``t -> FuzzyDiagnoser`` for the cross-fitting
     (:func:`railrig.diagnosis.protocol.cross_fit`) of ``railrig train`` and ``railrig
     evaluate``.
@@ -718,25 +806,84 @@ def fuzzy_trainer(train: xr.Dataset, model: Model, inference: str = "pattern",
     diagnosers are kept, so the caller's cross-fitting refits nothing.  The measured
     reason: the quicker choice inside :meth:`FuzzyDiagnoser.fit` (the model's curves at
     the whole set's reference condition rescaled to each fold) is over-optimistic for the
-    whitened distance on the freight wagon.  ``n_folds = 0``: that quicker choice."""
+    whitened distance on the freight wagon.  ``n_folds = 0``: that quicker choice.
+
+    ``tail``: ``ν`` (σ²) of the Student-t rule likelihood of every diagnoser (``inf``: the
+    Gaussian rules), or ``"auto"`` (with ``n_folds ≥ 2``, pattern inference and
+    ``metric="auto"``): ``ν`` searched on :data:`TAIL_GRID` and ∞ by the same out-of-fold
+    log-loss, each ``ν`` at its own calibration and pair penalty, with the
+    one-standard-error rule towards the Gaussian rule (module docstring)."""
+    search = tail == "auto" and inference == "pattern" and n_folds >= 2
+    nu = np.inf if tail == "auto" else float(tail)
+    if search:
+        return _trainer_chosen_by_cross_fitting(
+            train, model, inference, n_folds, seed,
+            ("diagonal", "whitened") if metric == "auto" else (metric,), shrinkage)
+
+    def with_tail(d: FuzzyDiagnoser) -> FuzzyDiagnoser:
+        return d.set_tail(nu) if d.inference == "pattern" else d
+
     if metric != "auto" or inference != "pattern":
-        return lambda t: FuzzyDiagnoser(inference=inference, metric=metric,
-                                        shrinkage=shrinkage).fit(t, model)
+        return lambda t: with_tail(FuzzyDiagnoser(inference=inference, metric=metric,
+                                                  shrinkage=shrinkage).fit(t, model))
     if n_folds < 2:
-        final = FuzzyDiagnoser(inference=inference, metric="auto").fit(train, model)
+        final = with_tail(FuzzyDiagnoser(inference=inference, metric="auto").fit(train, model))
 
         def trainer(t: xr.Dataset) -> FuzzyDiagnoser:
             if t is train:
                 return final
-            return FuzzyDiagnoser(inference=inference, metric=final.metric).fit(t, model)
+            return with_tail(FuzzyDiagnoser(inference=inference,
+                                            metric=final.metric).fit(t, model))
 
         return trainer
-    return _trainer_chosen_by_cross_fitting(train, model, inference, n_folds, seed)
+    return _trainer_chosen_by_cross_fitting(train, model, inference, n_folds, seed,
+                                            ("diagonal", "whitened"), shrinkage, nu)
+
+
+def _one_standard_error(loss: dict, simplest_first: Sequence) -> tuple[Any, float]:
+    """The first key of ``simplest_first`` whose mean per-case loss exceeds the smallest
+    mean by at most the standard error of the paired difference (the one-standard-error
+    rule, Hastie, Tibshirani, Friedman, 2nd ed., §7.10), and that standard error."""
+    best = min(loss, key=lambda k: float(np.mean(loss[k])))
+    for k in simplest_first:
+        gain = np.asarray(loss[k]) - np.asarray(loss[best])
+        se = float(np.std(gain, ddof=1) / np.sqrt(gain.size)) if gain.size > 1 else 0.0
+        if gain.mean() <= se:
+            return k, se
+    return best, 0.0
+
+
+def choose_tail(loss_at, grid: Sequence[float] = TAIL_GRID) -> tuple[float, dict[str, float]]:
+    """``ν`` of the Student-t rule likelihood from per-case out-of-fold log-losses.
+
+    Parameters
+    ----------
+    loss_at : callable
+        ``loss_at(nu) -> array`` of the per-case negative log-likelihoods of the true
+        labels, each ``ν`` at its own best calibration (``np.inf``: the Gaussian rule).
+    grid : sequence of float
+        Finite ``ν`` (σ²) searched besides ∞.
+
+    Returns
+    -------
+    (nu, mean log-loss by ν)
+        The largest ``ν`` (∞ first: the Gaussian rule is the simpler one, no parameter)
+        whose mean log-loss is within one standard error of the paired difference from the
+        smallest (:func:`_one_standard_error`)."""
+    by_nu = {np.inf: np.asarray(loss_at(np.inf), float)}
+    by_nu.update({float(v): np.asarray(loss_at(float(v)), float) for v in grid})
+    nu, _ = _one_standard_error(by_nu, sorted(by_nu, reverse=True))
+    return float(nu), {("inf" if np.isinf(v) else f"{v:g}"): float(lv.mean())
+                       for v, lv in by_nu.items()}
 
 
 def _trainer_chosen_by_cross_fitting(train: xr.Dataset, model: Model, inference: str,
-                                     n_folds: int, seed: int):
-    """See :func:`fuzzy_trainer` (``n_folds ≥ 2``)."""
+                                     n_folds: int, seed: int,
+                                     metrics: Sequence[str] = ("diagonal", "whitened"),
+                                     shrinkage: float = 0.5, tail: float | None = None):
+    """See :func:`fuzzy_trainer` (``n_folds ≥ 2``): the distance among ``metrics`` and,
+    with ``tail=None``, ``ν`` chosen by the out-of-fold log-loss of the folds' diagnosers;
+    a given ``tail`` is used as it is."""
     import hashlib
 
     from .protocol import (
@@ -753,40 +900,64 @@ def _trainer_chosen_by_cross_fitting(train: xr.Dataset, model: Model, inference:
     folds = condition_folds(train, n_folds, seed)
     truth = [str(v) for v in train["label"].values]
     fitted: dict[str, dict[str, FuzzyDiagnoser]] = {}
-    loss: dict[str, np.ndarray] = {}
-    for m in ("diagonal", "whitened"):
-        fitted[m] = {key(train): FuzzyDiagnoser(inference=inference, metric=m).fit(train,
-                                                                                     model)}
+    held_r2: dict[str, list[tuple[FuzzyDiagnoser, np.ndarray, np.ndarray, np.ndarray,
+                                  list[str]]]] = {}
+    labels: dict[str, list[str]] = {}
+    for m in metrics:
+        full = FuzzyDiagnoser(inference=inference, metric=m, shrinkage=shrinkage).fit(train,
+                                                                                      model)
+        fitted[m] = {key(train): full}
         # every answer the diagnoser gives, pairs included, as the cross-fitting calibrates
-        _, labels = fitted[m][key(train)].log_confidences(train.isel(case=slice(0, 1)))
-        col = {lb: i for i, lb in enumerate(labels)}
-        L = np.full((len(truth), len(labels)), LOG_ZERO)
+        labels[m] = full._squared_distances(train.isel(case=slice(0, 1)))[2]
+        held_r2[m] = []
         for held in folds:
             rest = train.isel(case=np.setdiff1d(np.arange(len(truth)), held))
-            sub = FuzzyDiagnoser(inference=inference, metric=m).fit(rest, model)
+            sub = FuzzyDiagnoser(inference=inference, metric=m, shrinkage=shrinkage).fit(
+                rest, model)
             fitted[m][key(rest)] = sub
-            Lk, lab_k = sub.log_confidences(train.isel(case=held))
+            held_r2[m].append((sub, held, *sub._squared_distances(train.isel(case=held))))
+
+    def out_of_fold_loss(m: str, nu: float) -> np.ndarray:
+        """Per-case log-loss of the calibrated out-of-fold predictions at ``ν``."""
+        col = {lb: i for i, lb in enumerate(labels[m])}
+        L = np.full((len(truth), len(col)), LOG_ZERO)
+        for sub, held, r2, pr2, lab_k in held_r2[m]:
+            Lk = FuzzyDiagnoser._logits_at(r2, pr2, nu, sub._penalty_at(nu))
+            Lk = Lk - Lk.max(axis=1, keepdims=True)  # as log_confidences
             for j, lb in enumerate(lab_k):
                 if lb in col:
                     L[held, col[lb]] = np.maximum(Lk[:, j], LOG_ZERO)
         rows = np.array([k for k, t in enumerate(truth) if t in col])
         cols = np.array([col[truth[k]] for k in rows])
         T, b = fit_temperature_offset(L[rows], cols, col[HEALTHY])
-        off = np.zeros(len(labels))
+        off = np.zeros(len(col))
         off[col[HEALTHY]] = b
         q = calibrated_log_confidence(L[rows], T, off)
-        loss[m] = -q[np.arange(rows.size), cols]
-    gain = loss["diagonal"] - loss["whitened"]
-    se = float(np.std(gain, ddof=1) / np.sqrt(gain.size))
-    chosen = "whitened" if gain.mean() > se else "diagonal"
+        return -q[np.arange(rows.size), cols]
+
+    nu0 = np.inf if tail is None else float(tail)
+    loss = {m: out_of_fold_loss(m, nu0) for m in metrics}
+    if len(metrics) == 2:
+        # whitened only where better than diagonal by more than the paired standard error
+        chosen, _ = _one_standard_error(loss, metrics)
+        gain = loss[metrics[0]] - loss[metrics[1]]
+        se = float(np.std(gain, ddof=1) / np.sqrt(gain.size))
+    else:
+        chosen, se = metrics[0], 0.0
     nll = {m: float(v.mean()) for m, v in loss.items()}
     nll["standard_error"] = se
+    nu, tail_nll = nu0, {}
+    if tail is None:
+        nu, tail_nll = choose_tail(lambda v: loss[chosen] if np.isinf(v)
+                                   else out_of_fold_loss(chosen, v))
     for d in fitted[chosen].values():
         d.metric_nll = dict(nll)
+        d.tail_nll = dict(tail_nll)
+        d.set_tail(nu)
 
     def trainer(t: xr.Dataset) -> FuzzyDiagnoser:
         done = fitted[chosen].get(key(t))
         return done if done is not None else FuzzyDiagnoser(
-            inference=inference, metric=chosen).fit(t, model)
+            inference=inference, metric=chosen, shrinkage=shrinkage).fit(t, model).set_tail(nu)
 
     return trainer
