@@ -227,7 +227,7 @@ def test_the_distance_chosen_on_the_cross_fitting_is_the_one_cross_fitted(coach,
     # the kept fold diagnosers are the ones a plain trainer of that distance fits: the same
     # out-of-fold predictions and calibration (same code on the same cases: rounding only)
     plain, cf2 = cross_fit(lambda t: FuzzyDiagnoser(inference="pattern", metric=final.metric)
-                           .fit(t, coach), damper_set, n_folds=3, seed=0)
+                           .fit(t, coach).set_tail(final.tail), damper_set, n_folds=3, seed=0)
     np.testing.assert_allclose(cf.log_confidence, cf2.log_confidence, atol=1e-12)
     assert final.temperature == pytest.approx(plain.temperature, rel=1e-12)
     assert final.healthy_offset == pytest.approx(plain.healthy_offset, rel=1e-12, abs=1e-12)
@@ -238,5 +238,8 @@ def test_the_distance_chosen_on_the_cross_fitting_is_the_one_cross_fitted(coach,
     off = np.zeros(len(labels))
     off[labels.index("healthy")] = final.healthy_offset
     q = calibrated_log_confidence(cf.log_confidence[rows], final.temperature, off)
+    # ... at the chosen ν of the rule likelihood (the distance is chosen at ν = ∞)
+    stored = nll[final.metric] if np.isinf(final.tail) else final.tail_nll[f"{final.tail:g}"]
+    assert final.tail_nll["inf"] == pytest.approx(nll[final.metric], rel=1e-12)
     # the same two-parameter optimum reached from the same start: 1e-9 covers the optimiser
-    assert -q[np.arange(len(rows)), cols].mean() == pytest.approx(nll[final.metric], rel=1e-9)
+    assert -q[np.arange(len(rows)), cols].mean() == pytest.approx(stored, rel=1e-9)

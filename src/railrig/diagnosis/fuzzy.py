@@ -99,6 +99,22 @@ K. Q. Weinberger, ICML 2017, §4.2, vector scaling with one bias): the healthy r
 distance is to a point (``‖z‖``), each fault's to the nearest point of a curve fitted along
 it, so the two kinds of distance have different offsets, which one temperature cannot
 absorb.
+
+*The rule likelihood* (``tail``, ``ν`` in σ²): with ``ν`` finite the rules fire with the
+Student-t likelihood instead of the Gaussian one, log firing degree ``−g_ν(r²)/2``,
+``g_ν(r²) = ν ln(1 + r²/ν)`` (:func:`tail_distance`), and the pair rules with
+``−(g_ν(r_ab²) + P_ν)/2``, the penalty ``P_ν`` fitted as above in ``g_ν`` units (at least
+``g_ν(9)``).  The multivariate t density with identity scale has ``ln p = const −
+((ν + d)/2) ln(1 + r²/ν)`` (K. L. Lange, R. J. A. Little, J. M. G. Taylor, "Robust
+statistical modeling using the t distribution", JASA 84 (1989) 881–896;
+:func:`student_t_log_density`), which is ``−((ν + d)/(2ν)) g_ν(r²)``: the factor, one for
+every rule, is absorbed by the calibration's temperature, so ``d`` need not be known;
+``ν → ∞`` gives back ``−r²/2``.  ``g_ν`` grows like ``ν ln r²`` for ``r² ≫ ν``: a misfit
+dominated by model error (scatter, nonlinearity) weighs less than in the Gaussian rule.
+``ν`` is chosen by the protocol's cross-fitting (:func:`fuzzy_trainer`, ``tail="auto"``):
+each ``ν`` of :data:`TAIL_GRID` and ∞ at its own calibration (temperature and healthy
+offset) and pair penalty, the out-of-fold log-loss compared with the one-standard-error
+rule towards ``ν = ∞`` (:func:`choose_tail`).
 """
 
 from __future__ import annotations
