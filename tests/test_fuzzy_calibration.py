@@ -239,7 +239,14 @@ def test_the_distance_chosen_on_the_cross_fitting_is_the_one_cross_fitted(coach,
     off[labels.index("healthy")] = final.healthy_offset
     q = calibrated_log_confidence(cf.log_confidence[rows], final.temperature, off)
     # ... at the chosen ν of the rule likelihood (the distance is chosen at ν = ∞)
+    from railrig.diagnosis.fuzzy import TAIL_GRID
+
+    assert set(final.tail_nll) == {"inf", *(f"{v:g}" for v in TAIL_GRID)}
     stored = nll[final.metric] if np.isinf(final.tail) else final.tail_nll[f"{final.tail:g}"]
     assert final.tail_nll["inf"] == pytest.approx(nll[final.metric], rel=1e-12)
     # the same two-parameter optimum reached from the same start: 1e-9 covers the optimiser
     assert -q[np.arange(len(rows)), cols].mean() == pytest.approx(stored, rel=1e-9)
+    # a given ν is used by every diagnoser of the cross-fitting, nothing searched
+    fixed, _ = cross_fit(fuzzy_trainer(damper_set, coach, n_folds=3, seed=0, tail=10.0),
+                         damper_set, n_folds=3, seed=0)
+    assert fixed.tail == 10.0 and fixed.tail_nll == {}
