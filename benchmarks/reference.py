@@ -1,13 +1,9 @@
 """Benchmark-only references and machine set-up for the time-response comparisons.
 
-``extended_precision_foh``  (from ``tests/oracles.py``, the same oracle as the tests use)
-    The exact first-order-hold recursion ``x_{k+1} = Φ x_k + Γ0 u_k + Γ1 (u_{k+1} − u_k)``,
-    ``y_k = C x_k + D u_k`` evaluated in ``numpy.longdouble`` (64-bit significand on x86-64):
-    the Van Loan block exponential ``expm([[A h, B h, 0], [0, 0, I], [0, 0, 0]])`` of the
-    balanced realisation (an exact similarity by powers of two) by a 24-term Taylor series
-    after scaling to 1-norm ≤ 1/4 and squaring back (Moler & Van Loan, SIAM Review 45 (2003)
-    3–49, scaling and squaring).  Neither an eigendecomposition nor scipy's ``expm`` is used,
-    so it is independent of railrig's modal route and of the peers.
+``extended_precision_foh``
+    The exact first-order-hold recursion in extended precision, independent of railrig's
+    modal route and of the peers (defined and described in ``tests/oracles.py``, the same
+    oracle as the tests use).
 ``keep_freed_memory``
     glibc's malloc without ``mmap`` for large blocks and without trimming of the heap
     (``MALLOC_MMAP_MAX_=0``, ``MALLOC_TRIM_THRESHOLD_``), so memory a call frees stays with

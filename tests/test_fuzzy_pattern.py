@@ -7,8 +7,8 @@ import json
 
 import numpy as np
 import pytest
-import xarray as xr
 
+from fuzzy_cases import as_dataset, one_fault_diagnoser
 from railrig.diagnosis import FuzzyDiagnoser
 from railrig.diagnosis.fuzzy import PATTERN_FACTORS, curve_factors, healthy_whitener
 from railrig.diagnosis.protocol import expected_calibration_error, fit_temperature
@@ -63,31 +63,6 @@ def test_fault_curves_cover_the_training_severity_range():
         curve_factors([0.0, 0.8])
 
 
-def two_class_diagnoser(mu: np.ndarray, residuals: np.ndarray, metric: str
-                        ) -> FuzzyDiagnoser:
-    """A pattern diagnoser with unit scatter and zero baseline (z = x), one fault whose
-    curve is the single point ``mu`` at every factor, and the healthy class at 0."""
-    p = mu.size
-    fz = FuzzyDiagnoser(inference="pattern", metric=metric)
-    fz.feature_names = [f"f{j}" for j in range(p)]
-    fz.baseline = np.zeros((3, p))
-    fz.sigma = np.ones(p)
-    fz.smooth = np.ones(p, bool)
-    fz.factors = (0.7, 0.5, 0.2)
-    fz.curves = np.repeat(mu[None, None, :], 3, axis=1)
-    fz.rules = [{"label": "damper", "path": "elements.x.damper", "features": [], "terms": [],
-                 "weights": [], "sensitivity": list(map(float, mu))}]
-    fz.healthy_residuals = residuals
-    return fz
-
-
-def as_dataset(X: np.ndarray) -> xr.Dataset:
-    n, p = X.shape
-    return xr.Dataset({"features": (("case", "feature"), X),
-                       "payload_kg": ("case", np.zeros(n)), "speed_m_s": ("case", np.zeros(n))},
-                      coords={"feature": [f"f{j}" for j in range(p)]})
-
-
 def test_whitened_confidences_are_the_bayes_posterior_of_two_gaussian_classes(tmp_path):
     # two classes N(0, S) (healthy) and N(mu, S) (fault), S correlated: with equal priors the
     # posterior log-odds is mu^T S^-1 x - mu^T S^-1 mu / 2 (linear discriminant; R. O. Duda,
@@ -101,7 +76,7 @@ def test_whitened_confidences_are_the_bayes_posterior_of_two_gaussian_classes(tm
     mu = rng.standard_normal(p)
     mu *= 2.5 / np.sqrt(mu @ np.linalg.solve(Sigma, mu))  # Mahalanobis separation 2.5
     R = rng.multivariate_normal(np.zeros(p), Sigma, size=4000)
-    fz = two_class_diagnoser(mu, R, "whitened")
+    fz = one_fault_diagnoser(mu, R, "whitened")
     y = rng.integers(0, 2, 400)
     X = rng.multivariate_normal(np.zeros(p), Sigma, size=400) + y[:, None] * mu
     L, labels = fz.log_confidences(as_dataset(X))
@@ -121,7 +96,7 @@ def test_whitened_confidences_are_the_bayes_posterior_of_two_gaussian_classes(tm
 
 def test_a_diagnoser_file_with_a_bad_metric_is_refused():
     rng = np.random.default_rng(5)
-    doc = two_class_diagnoser(np.ones(3), rng.standard_normal((10, 3)), "whitened").to_dict()
+    doc = one_fault_diagnoser(np.ones(3), rng.standard_normal((10, 3)), "whitened").to_dict()
     with pytest.raises(InputError,
                        match="'metric' must be diagonal, whitened or shrunk, got 'auto'"):
         FuzzyDiagnoser.from_dict({**doc, "metric": "auto"})
@@ -148,7 +123,7 @@ def test_whitening_calibrates_where_the_diagonal_distance_does_not():
     truth = np.where(y == 1, 0, 1)  # column of the true label: damper 0, healthy 1
     found = {}
     for metric in ("whitened", "diagonal"):
-        L, _ = two_class_diagnoser(mu, R, metric).log_confidences(as_dataset(X))
+        L, _ = one_fault_diagnoser(mu, R, metric).log_confidences(as_dataset(X))
         T = fit_temperature(L, truth)
         P = np.exp(L - L.max(axis=1, keepdims=True))
         P /= P.sum(axis=1, keepdims=True)

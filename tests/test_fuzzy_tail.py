@@ -112,7 +112,7 @@ def test_gaussian_classes_keep_the_gaussian_rule():
 def test_a_t_rule_diagnoser_answers_with_its_nu_and_keeps_it_through_save_and_load():
     import json
 
-    from test_fuzzy_calibration import as_dataset, one_fault_diagnoser
+    from fuzzy_cases import as_dataset, one_fault_diagnoser
 
     rng = np.random.default_rng(21)
     p = 4
