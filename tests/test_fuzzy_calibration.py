@@ -210,15 +210,8 @@ def test_the_distance_chosen_on_the_cross_fitting_is_the_one_cross_fitted(coach,
     labels = list(cf.labels)
     rows = [k for k, t in enumerate(cf.truth) if t in labels]
     cols = np.array([labels.index(cf.truth[k]) for k in rows])
-    # the stored loss is the global calibration's (temperature and healthy offset); the
-    # diagnoser's own offset is the severity-conditional fit's
-    from railrig.diagnosis.protocol import fit_temperature_offset
-
-    T_glob, b_glob = fit_temperature_offset(cf.log_confidence[rows], cols,
-                                            labels.index("healthy"))
-    assert final.temperature == pytest.approx(T_glob, rel=1e-12)
     off = np.zeros(len(labels))
-    off[labels.index("healthy")] = b_glob
+    off[labels.index("healthy")] = final.healthy_offset
     q = calibrated_log_confidence(cf.log_confidence[rows], final.temperature, off)
     # ... at the chosen ν of the rule likelihood (the distance is chosen at ν = ∞)
     from railrig.diagnosis.fuzzy import TAIL_GRID

@@ -115,16 +115,6 @@ dominated by model error (scatter, nonlinearity) weighs less than in the Gaussia
 each ``ν`` of :data:`TAIL_GRID` and ∞ at its own calibration (temperature and healthy
 offset) and pair penalty, the out-of-fold log-loss compared with the one-standard-error
 rule towards ``ν = ∞`` (:func:`choose_tail`).
-
-*Calibration conditional on the estimated severity* (pattern inference, set by the
-protocol's cross-fitting): the slope ``1/T`` depends on the diagnoser's own severity
-estimate ``ŝ`` of the case (the lost fraction at the nearest point of the best-scoring
-single-fault curve, from the diagnoser's output only), linearly between its values at the
-two ends of the candidate severity range, ``1/T(ŝ) = (1 − t) β_lo + t β_hi``,
-``t = (ŝ − s_lo)/(s_hi − s_lo)``: confidences ``softmax(L · (1/T(ŝ)) + b e_h)``, the three
-parameters ``(β_lo, β_hi, b)`` fitted by the out-of-fold log-loss
-(:func:`railrig.diagnosis.protocol.fit_design_calibration`, convex).  Measured reason: one
-temperature fitted on a 30–80 % severity mixture is too flat for the stronger faults.
 """
 
 from __future__ import annotations
@@ -358,11 +348,6 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         self.temperature = float(temperature)  # calibration, see railrig.diagnosis.calibrate
         # log-prior offset of the healthy class after the temperature (calibration)
         self.healthy_offset = 0.0
-        # severity-conditional calibration (pattern inference): the candidate severity
-        # range [s_lo, s_hi] of the fault curves, set by fit(), and the fitted slopes 1/T
-        # at its two ends (None: the global temperature)
-        self.severity_span: tuple[float, float] | None = None
-        self.severity_slopes: tuple[float, float] | None = None
         self.feature_names: list[str] = []
         self.feature_set: dict[str, Any] | None = None
         self.baseline: np.ndarray | None = None  # (3, n_features)
@@ -429,9 +414,6 @@ class FuzzyDiagnoser(RecordingDiagnoser):
                                                   fs).values - f0) / self.sigma
                                for f in self.factors])
         self.curves = np.array(curves) if curves else None
-        self.severity_slopes = None
-        self.severity_span = (1.0 - max(self.factors), 1.0 - min(self.factors)) \
-            if self.inference == "pattern" and len(self.factors) > 1 else None
         S = np.abs(np.array([s for _, s in sens]))
         self.rules = []
         # identified peaks can jump from one mode to the next as the condition changes: they
@@ -702,31 +684,6 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         with np.errstate(divide="ignore"):
             return np.log(deg / deg.sum(axis=1, keepdims=True)), self.labels
 
-    def estimated_severity(self, ds: xr.Dataset) -> np.ndarray:
-        """The diagnoser's own severity estimate ``ŝ`` of each case: the lost fraction at
-        the nearest point of the best-scoring single-fault curve (pattern inference; the
-        covariate of the severity-conditional calibration), shape (cases,)."""
-        if self.inference != "pattern":
-            raise InputError("estimated_severity needs the pattern inference")
-        z = self.normalised(ds["features"].values, ds["payload_kg"].values,
-                            ds["speed_m_s"].values)
-        logit, sev, _ = self._pattern_logits(z)
-        return self._best_fault_severity(logit, sev)
-
-    def _best_fault_severity(self, logit: np.ndarray, sev: np.ndarray) -> np.ndarray:
-        n = len(self.rules)
-        best = np.argmax(logit[:, :n], axis=1)
-        return sev[np.arange(sev.shape[0]), best]
-
-    def _slopes(self, logit: np.ndarray, sev: np.ndarray) -> np.ndarray:
-        """Per-case slope ``1/T(ŝ)`` of the calibration (module docstring)."""
-        if self.severity_slopes is None or self.severity_span is None:
-            return np.full(logit.shape[0], 1.0 / self.temperature)
-        from .protocol import severity_design
-
-        X = severity_design(self._best_fault_severity(logit, sev), self.severity_span)
-        return X @ np.asarray(self.severity_slopes, float)
-
     def _squared_distances(self, ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray, list[str]]:
         """Squared distances ``r²`` to the single rules and healthy, ``r_ab²`` to the pairs
         (no penalty) and the labels, for the Student-t search of the cross-fitting."""
@@ -738,10 +695,10 @@ class FuzzyDiagnoser(RecordingDiagnoser):
 
     def _rank_pattern(self, z: np.ndarray) -> list[Diagnosis]:
         logits, sev, labels = self._pattern_logits(z)
-        slopes = self._slopes(logits, sev)
+        T = self.temperature
         out = []
-        for lg, sv, beta in zip(logits, sev, slopes, strict=True):
-            logit = lg * beta
+        for lg, sv in zip(logits, sev, strict=True):
+            logit = lg / T
             logit[len(self.rules)] += self.healthy_offset  # the healthy column
             conf = np.exp(logit - logit.max())
             conf /= conf.sum()
@@ -780,11 +737,7 @@ class FuzzyDiagnoser(RecordingDiagnoser):
                 "feature_set": self.feature_set, "baseline": self.baseline.tolist(),
                 "sigma": self.sigma.tolist(), "rules": self.rules,
                 "reference": self.reference, "temperature": self.temperature,
-                "healthy_offset": self.healthy_offset,
-                "severity_span": None if self.severity_span is None
-                else list(self.severity_span),
-                "severity_slopes": None if self.severity_slopes is None
-                else list(self.severity_slopes), "shrinkage": self.shrinkage,
+                "healthy_offset": self.healthy_offset, "shrinkage": self.shrinkage,
                 "inference": self.inference, "smooth": [bool(v) for v in self.smooth],
                 "pair_penalty": self.pair_penalty, "metric": self.metric,
                 "tail": None if np.isinf(self.tail) else self.tail,
@@ -811,24 +764,6 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         out.reference = dict(doc.get("reference", {}))
         out.pair_penalty = float(doc.get("pair_penalty", PAIR_PENALTY))
         out.healthy_offset = float(doc.get("healthy_offset", 0.0))
-        for field in ("severity_span", "severity_slopes"):
-            value = doc.get(field)
-            if value is None:
-                continue
-            try:
-                pair = tuple(float(v) for v in value)
-            except (TypeError, ValueError) as err:
-                raise InputError(f"diagnoser file: '{field}' must be two numbers or null, "
-                                 f"got {value!r}") from err
-            if len(pair) != 2 or not all(np.isfinite(pair)) or (
-                    field == "severity_slopes" and min(pair) <= 0) or (
-                    field == "severity_span" and not 0 <= pair[0] < pair[1] < 1):
-                raise InputError(f"diagnoser file: '{field}' must be two numbers "
-                                 + ("> 0" if field == "severity_slopes"
-                                    else "0 <= s_lo < s_hi < 1") + f", got {value!r}")
-            setattr(out, field, pair)
-        if out.severity_slopes is not None and out.severity_span is None:
-            raise InputError("diagnoser file: 'severity_slopes' needs 'severity_span'")
         tail = doc.get("tail")
         try:
             out.tail = np.inf if tail is None else float(tail)

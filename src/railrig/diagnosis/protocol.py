@@ -63,8 +63,7 @@ from .faults import HEALTHY
 from .novelty import FALSE_ALARM, NoveltyTest
 
 __all__ = ["calibrate", "fit_temperature", "fit_temperature_offset",
-           "calibrated_log_confidence", "fit_design_calibration",
-           "design_log_confidence", "severity_design", "cross_fit", "CrossFit", "condition_folds",
+           "calibrated_log_confidence", "cross_fit", "CrossFit", "condition_folds",
            "expected_calibration_error", "ece_sampling", "distinguishability", "score",
            "score_novel", "HeldOutScore", "NovelScore", "run_protocol", "ProtocolResult",
            "plot_reliability", "DISTINGUISH_SIGMAS", "pair_distinguishability"]
@@ -186,91 +185,6 @@ def fit_temperature_offset(log_confidence: np.ndarray, truth_column: np.ndarray,
     return 1.0 / beta, b
 
 
-SLOPE_BOUNDS = (1.0 / 1e4, 1.0 / 0.05)  # every slope 1/T as fit_temperature's T range
-
-
-def severity_design(severity: np.ndarray, span: tuple[float, float]) -> np.ndarray:
-    """Design ``[1 − t, t]``, ``t = (ŝ − s_lo)/(s_hi − s_lo)`` clipped to [0, 1], of the
-    severity-conditional calibration (:func:`fit_design_calibration`): its weights are the
-    slopes ``1/T`` at the two ends ``s_lo``, ``s_hi`` of the candidate severity range, the
-    slope at ``ŝ`` their linear interpolation (cases × 2)."""
-    lo, hi = (float(v) for v in span)
-    if not hi > lo:
-        raise InputError(f"severity span must have s_hi > s_lo, got {span}")
-    t = np.clip((np.asarray(severity, float) - lo) / (hi - lo), 0.0, 1.0)
-    return np.column_stack([1.0 - t, t])
-
-
-def design_log_confidence(log_confidence: np.ndarray, design: np.ndarray,
-                          weights: np.ndarray, offset_column: int | None = None,
-                          offset: float = 0.0) -> np.ndarray:
-    """``ln softmax(L · (X w) + b e_h)`` row by row: each case's logits scaled by its own
-    slope ``x_i · w`` (``X = 1``: ``1/T``, temperature scaling) and the log-prior offset
-    ``b`` on the class ``offset_column`` (see :func:`fit_design_calibration`)."""
-    slope = np.asarray(design, float) @ np.asarray(weights, float)
-    z = np.asarray(log_confidence, float) * slope[:, None]
-    if offset_column is not None:
-        z[:, offset_column] += float(offset)
-    z = z - np.max(z, axis=1, keepdims=True)
-    return z - np.log(np.exp(z).sum(axis=1, keepdims=True))
-
-
-def fit_design_calibration(log_confidence: np.ndarray, truth_column: np.ndarray,
-                           design: np.ndarray, offset_column: int | None = None
-                           ) -> tuple[np.ndarray, float]:
-    """Weights ``w`` and offset ``b`` minimising the mean negative log-likelihood of the
-    true labels under :func:`design_log_confidence`, ``−mean ln softmax(L_i (x_i · w) +
-    b e_h)[truth_i]``: logistic calibration with covariates (J. Platt, "Probabilistic
-    outputs for support vector machines", *Advances in Large Margin Classifiers*, MIT
-    Press 1999 — a sigmoid of the score; M. Kull, T. Silva Filho, P. Flach, "Beta
-    calibration", AISTATS 2017 — further inputs of that logistic model), here with the
-    slope a linear function of the case's covariates ``x_i`` (a row of ``design``).
-
-    The logits are linear in ``(w, b)``, so the negative log-likelihood (a log-sum-exp of
-    linear functions minus a linear one) is convex and the bounded minimum found is the
-    global one.  Every weight lies in :data:`SLOPE_BOUNDS` (the temperature range of
-    :func:`fit_temperature`) and ``|b| ≤`` :data:`OFFSET_BOUND`; with non-negative design
-    rows summing to 1 (:func:`severity_design`) every case's slope stays in that range.
-    Started from the global fit (:func:`fit_temperature_offset`, or
-    :func:`fit_temperature` without an offset class), so a design that does not help
-    returns that fit's slope in every weight.  ``offset_column=None``: no offset.
-
-    Returns
-    -------
-    (weights, offset)
-    """
-    from scipy.optimize import minimize
-
-    L = np.asarray(log_confidence, float)
-    cols = np.asarray(truth_column, int)
-    X = np.asarray(design, float)
-    if X.ndim != 2 or X.shape[0] != L.shape[0]:
-        raise InputError(f"calibration design must be (cases, covariates) with {L.shape[0]}"
-                         f" cases, got shape {X.shape}")
-    if offset_column is None:
-        T0, b0 = fit_temperature(L, cols), 0.0
-    else:
-        T0, b0 = fit_temperature_offset(L, cols, offset_column)
-    n_w = X.shape[1]
-    x0 = np.append(np.full(n_w, 1.0 / T0), b0)
-    # the offset of a class absent (or alone) is not identified
-    fixed_b = offset_column is None or not np.any(cols == offset_column) or bool(
-        np.all(cols == offset_column))
-    if np.all(np.argmax(L, axis=1) == cols):
-        return x0[:n_w], float(b0)  # every answer right: no finite optimum (Laplace cap)
-    rows = np.arange(len(cols))
-
-    def nll(x: np.ndarray) -> float:
-        Q = design_log_confidence(L, X, x[:n_w], offset_column, 0.0 if fixed_b else x[n_w])
-        return float(-np.mean(np.maximum(Q[rows, cols], -690.0)))
-
-    bounds = [SLOPE_BOUNDS] * n_w + [(-OFFSET_BOUND, OFFSET_BOUND)]
-    res = minimize(nll, x0, method="L-BFGS-B", bounds=bounds)
-    if nll(res.x) > nll(x0):
-        return x0[:n_w], float(b0)
-    return np.asarray(res.x[:n_w], float), 0.0 if fixed_b else float(res.x[n_w])
-
-
 def calibrate(diagnoser, ds: xr.Dataset) -> float:
     """Fit the temperature of ``diagnoser``'s confidences on ``ds`` (a calibration set of
     conditions it was not trained on) by minimising the negative log-likelihood of the true
@@ -283,32 +197,13 @@ def calibrate(diagnoser, ds: xr.Dataset) -> float:
     if not rows:
         raise InputError("calibration set has no case with a label the diagnoser knows")
     cols = np.array([labels.index(truth[k]) for k in rows])
-    severity = None
-    if getattr(diagnoser, "severity_span", None) is not None:
-        severity = diagnoser.estimated_severity(ds)[rows]
-    _set_calibration(diagnoser, L[rows], cols, labels, severity)
+    _set_calibration(diagnoser, L[rows], cols, labels)
     return diagnoser.temperature
 
 
-def _set_calibration(diagnoser, L: np.ndarray, cols: np.ndarray, labels,
-                     severity: np.ndarray | None = None) -> None:
+def _set_calibration(diagnoser, L: np.ndarray, cols: np.ndarray, labels) -> None:
     """The temperature, and for a diagnoser with a ``healthy_offset`` (the fuzzy one) also
-    that offset (:func:`fit_temperature_offset`).  A diagnoser that asks for a
-    severity-conditional calibration (``severity_span`` set: the fuzzy pattern diagnoser)
-    and whose estimated severities ``severity`` of the cases are given gets the slopes
-    ``severity_slopes`` at the span's ends as well (:func:`fit_design_calibration` on
-    :func:`severity_design`); its ``temperature`` is then the global fit's, kept for
-    reports."""
-    span = getattr(diagnoser, "severity_span", None)
-    if span is not None and severity is not None and HEALTHY in labels:
-        h = list(labels).index(HEALTHY)
-        diagnoser.temperature, _ = fit_temperature_offset(L, cols, h)
-        w, diagnoser.healthy_offset = fit_design_calibration(
-            L, cols, severity_design(severity, span), h)
-        diagnoser.severity_slopes = (float(w[0]), float(w[1]))
-        return
-    if span is not None:
-        diagnoser.severity_slopes = None  # no severities given: the global calibration
+    that offset (:func:`fit_temperature_offset`)."""
     if hasattr(diagnoser, "healthy_offset") and HEALTHY in labels:
         diagnoser.temperature, diagnoser.healthy_offset = fit_temperature_offset(
             L, cols, list(labels).index(HEALTHY))
@@ -375,8 +270,6 @@ def cross_fit(trainer: Callable[[xr.Dataset], Any], train: xr.Dataset, *, n_fold
     col = {lb: i for i, lb in enumerate(labels)}
     L = np.full((len(truth), len(labels)), LOG_ZERO)
     dist = np.full(len(truth), np.nan)
-    conditional = getattr(final, "severity_span", None) is not None
-    severity = np.zeros(len(truth)) if conditional else None
     for k, held in enumerate(folds, start=1):
         rest = np.setdiff1d(np.arange(len(truth)), held)
         try:
@@ -390,14 +283,11 @@ def cross_fit(trainer: Callable[[xr.Dataset], Any], train: xr.Dataset, *, n_fold
         for j, lb in enumerate(lab_k):
             if lb in col:
                 L[held, col[lb]] = np.maximum(Lk[:, j], LOG_ZERO)
-        if conditional:  # the fold's diagnoser's own severity estimates of its cases
-            severity[held] = sub.estimated_severity(train.isel(case=held))
         named = [lab_k[j] for j in np.argmax(Lk, axis=1)]
         test = NoveltyTest().fit(F[rest], p[rest], v[rest], [truth[k] for k in rest])
         dist[held] = test.distance(F[held], p[held], v[held], named)
     rows = np.array([k for k, t in enumerate(truth) if t in col])
-    _set_calibration(final, L[rows], np.array([col[truth[k]] for k in rows]), labels,
-                     None if severity is None else severity[rows])
+    _set_calibration(final, L[rows], np.array([col[truth[k]] for k in rows]), labels)
     temperature = final.temperature
     novelty = NoveltyTest().fit(F, p, v, truth)
     threshold = novelty.set_threshold(dist, false_alarm)
