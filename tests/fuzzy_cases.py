@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import xarray as xr
 
@@ -31,3 +33,27 @@ def as_dataset(X: np.ndarray) -> xr.Dataset:
     return xr.Dataset({"features": (("case", "feature"), X),
                        "payload_kg": ("case", np.zeros(n)), "speed_m_s": ("case", np.zeros(n))},
                       coords={"feature": [f"f{j}" for j in range(p)]})
+
+
+DAMPERS = [f"elements.secondary_{s}.c[2]" for s in ("1L", "1R", "2L", "2R")]
+
+
+@functools.cache
+def coach_on_stand():
+    import railrig
+
+    return railrig.load_model("coach-on-stand")
+
+
+@functools.cache
+def coach_damper_set() -> xr.Dataset:
+    """A small dataset of the coach on its stand: the four secondary vertical dampers, 8
+    operating conditions, 30–80 % lost, scatter on every healthy element; built once per
+    test session (read-only: the tests select from it, never change it)."""
+    from gallery import corner_feature_set
+    from railrig import diagnosis as D
+
+    coach = coach_on_stand()
+    return D.build_dataset(coach, candidates=DAMPERS, n_conditions=8, severities=(0.3, 0.8),
+                           healthy=3, seed=41, feature_set=corner_feature_set(coach),
+                           tolerance=0.03, damper_drift=(-0.05, 0.05), gain_error=0.01)

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from fuzzy_cases import as_dataset, one_fault_diagnoser
+from fuzzy_cases import as_dataset, coach_damper_set, coach_on_stand, one_fault_diagnoser
 from railrig.diagnosis import FuzzyDiagnoser
 from railrig.diagnosis.fuzzy import shrunk_whitener
 from railrig.diagnosis.protocol import (
@@ -123,24 +123,14 @@ def test_shrunk_diagnoser_answers_with_its_temperature_and_offset(tmp_path):
 
 # ------------------------------------------------- train and evaluate build the same diagnoser
 
-DAMPERS = [f"elements.secondary_{s}.c[2]" for s in ("1L", "1R", "2L", "2R")]
-
-
 @pytest.fixture(scope="module")
 def coach():
-    import railrig
-
-    return railrig.load_model("coach-on-stand")
+    return coach_on_stand()
 
 
 @pytest.fixture(scope="module")
-def damper_set(coach):
-    from gallery import corner_feature_set
-    from railrig import diagnosis as D
-
-    return D.build_dataset(coach, candidates=DAMPERS, n_conditions=8, severities=(0.3, 0.8),
-                           healthy=3, seed=43, feature_set=corner_feature_set(coach),
-                           tolerance=0.03, damper_drift=(-0.05, 0.05), gain_error=0.01)
+def damper_set():
+    return coach_damper_set()
 
 
 def test_train_saves_the_diagnoser_evaluate_scores(damper_set, tmp_path, capsys):

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from fuzzy_cases import as_dataset, one_fault_diagnoser
+from fuzzy_cases import as_dataset, coach_damper_set, coach_on_stand, one_fault_diagnoser
 from railrig.diagnosis import FuzzyDiagnoser
 from railrig.diagnosis.fuzzy import PATTERN_FACTORS, curve_factors, healthy_whitener
 from railrig.diagnosis.protocol import expected_calibration_error, fit_temperature
@@ -143,24 +143,14 @@ def test_whitening_calibrates_where_the_diagonal_distance_does_not():
 
 # ------------------------------------------------------------ on a dataset of the coach model
 
-DAMPERS = [f"elements.secondary_{s}.c[2]" for s in ("1L", "1R", "2L", "2R")]
-
-
 @pytest.fixture(scope="module")
 def coach():
-    import railrig
-
-    return railrig.load_model("coach-on-stand")
+    return coach_on_stand()
 
 
 @pytest.fixture(scope="module")
-def damper_set(coach):
-    from gallery import corner_feature_set
-    from railrig import diagnosis as D
-
-    return D.build_dataset(coach, candidates=DAMPERS, n_conditions=8, severities=(0.3, 0.8),
-                           healthy=3, seed=41, feature_set=corner_feature_set(coach),
-                           tolerance=0.03, damper_drift=(-0.05, 0.05), gain_error=0.01)
+def damper_set():
+    return coach_damper_set()
 
 
 def test_the_metric_choice_follows_the_cross_validated_log_likelihood(coach, damper_set):
