@@ -164,15 +164,16 @@ def test_train_saves_the_diagnoser_evaluate_scores(damper_set, tmp_path, capsys)
     # same numbers through the same code: 1e-12 is rounding of exp/log of values of order 1
     np.testing.assert_allclose([[c for _, c in x] for x in answers],
                                [[c for _, c in x] for x in again], atol=1e-12)
-    # without --folds train saves the uncalibrated diagnoser
+    # with --folds 0 train saves the uncalibrated diagnoser
     assert main(["train", str(a), "--diagnoser", "fuzzy", "--split", "1,0,0", "--save",
-                 str(tmp_path / "raw.json"), "--fuzzy-inference", "pattern"]) == 0
+                 str(tmp_path / "raw.json"), "--folds", "0"]) == 0
     raw = json.loads((tmp_path / "raw.json").read_text())
     assert raw["temperature"] == 1.0 and raw["healthy_offset"] == 0.0
     assert raw["metric"] in ("diagonal", "whitened")
-    # the rules inference (train's default) uses no distance: saved as diagonal, loadable
+    # the rules inference uses no distance: saved as diagonal, loadable
     assert main(["train", str(a), "--diagnoser", "fuzzy", "--split", "1,0,0", "--save",
-                 str(tmp_path / "rules.json")]) == 0
+                 str(tmp_path / "rules.json"), "--fuzzy-inference", "rules", "--folds",
+                 "0"]) == 0
     assert D.load_diagnoser(str(tmp_path / "rules.json")).metric == "diagonal"
     assert main(["train", str(a), "--folds", "1"]) == 2
     assert "--folds must be 0 (uncalibrated) or at least 2" in capsys.readouterr().err

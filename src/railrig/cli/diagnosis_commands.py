@@ -115,14 +115,15 @@ def register(sub) -> None:
     add_result_file_argument(p, "save", "save the diagnoser (neural: .pkl, fuzzy: .json; with "
                              "'both', FILE gets .neural.pkl / .fuzzy.json)", legacy="--save")
     _add_neural_output_argument(p)
-    _add_fuzzy_options(p, inference="rules")
-    p.add_argument("--folds", type=int, default=0, metavar="K",
+    _add_fuzzy_options(p)
+    p.add_argument("--folds", type=int, default=None, metavar="K",
                    help="calibrate the diagnosers as 'railrig evaluate' does: the temperature "
                    "of the confidences (and the fuzzy healthy offset) and the 'unknown' "
                    "threshold fitted on out-of-fold predictions, K folds by operating "
-                   "condition of the training part (default 0: uncalibrated); with --split "
-                   "1,0,0, --fuzzy-inference pattern and the same --seed the saved fuzzy "
-                   "diagnoser is the one 'evaluate' scores")
+                   "condition of the training part (default: 5, or as many as the training "
+                   "part has conditions when fewer; 0: uncalibrated, the confidences are "
+                   "then not probabilities); with --split 1,0,0 and the same --seed and "
+                   "--folds the saved fuzzy diagnoser is the one 'evaluate' scores")
     p.add_argument("--rules", action="store_true", help="print the fuzzy rule base")
     p.add_argument("--confusion", action="store_true", help="print confusion matrices")
     p.add_argument("--plot", metavar="FILE", help="confusion matrices on the test set "
@@ -423,14 +424,12 @@ def _add_neural_output_argument(p) -> None:
                    "healthy mean; 'evaluate' never makes the pairs of its held-out sets)")
 
 
-def _add_fuzzy_options(p, inference: str = "pattern") -> None:
-    """The fuzzy diagnoser's options, the same for ``train`` and ``evaluate`` (``train``
-    keeps its documented default inference, the rules)."""
-    p.add_argument("--fuzzy-inference", choices=("pattern", "rules"), default=inference,
+def _add_fuzzy_options(p) -> None:
+    """The fuzzy diagnoser's options, the same for ``train`` and ``evaluate``."""
+    p.add_argument("--fuzzy-inference", choices=("pattern", "rules"), default="pattern",
                    help="fuzzy inference: 'pattern' (every smooth feature against each fault's "
-                   "curve from the model) or 'rules' (a few terms per rule); default "
-                   f"{inference!r}" + ("" if inference == "pattern" else
-                                       " ('railrig evaluate' uses 'pattern')"))
+                   "curve from the model; default, the one 'railrig evaluate' scores) or "
+                   "'rules' (a few terms per rule)")
     p.add_argument("--fuzzy-metric", choices=("auto", "diagonal", "whitened", "shrunk"),
                    default="auto",
                    help="distance of the pattern inference: 'diagonal' (in units of each "
@@ -477,23 +476,37 @@ def cmd_train(args) -> int:
         trainers["fuzzy"] = lambda train: FuzzyDiagnoser(
             inference=args.fuzzy_inference, metric=args.fuzzy_metric,
             shrinkage=args.fuzzy_shrinkage).fit(train, model)
-    if args.folds < 0 or args.folds == 1:
-        raise InputError(f"--folds must be 0 (uncalibrated) or at least 2, got {args.folds}")
-    with one_thread(blas_only=False):
-        trained = {}
+    folds = _training_folds(args.folds, parts["train"])
+
+    def build(n_folds: int) -> dict:
+        out = {}
         for kind, trainer in trainers.items():
             if kind == "fuzzy":  # the trainer evaluate cross-fits (metric chosen once)
                 trainer = fuzzy_trainer(parts["train"], model, args.fuzzy_inference,
                                         args.fuzzy_metric, args.fuzzy_shrinkage,
-                                        n_folds=args.folds, seed=args.seed)
-            if args.folds:
-                trained[kind], _ = cross_fit(trainer, parts["train"], n_folds=args.folds,
-                                             seed=args.seed)
+                                        n_folds=n_folds, seed=args.seed)
+            if n_folds:
+                out[kind], _ = cross_fit(trainer, parts["train"], n_folds=n_folds,
+                                         seed=args.seed)
             else:
-                trained[kind] = trainer(parts["train"])
+                out[kind] = trainer(parts["train"])
+        return out
+
+    with one_thread(blas_only=False):
+        why = ""
+        try:
+            trained = build(folds)
+        except InputError as err:
+            if args.folds is not None or not folds:
+                raise
+            # the default calibration needs each fold's training part to be trainable; a
+            # small set is still trained, uncalibrated, and the reason is printed
+            why, folds = str(err), 0
+            trained = build(0)
         n = {k: int(v.sizes["case"]) for k, v in parts.items()}
         print(f"split by operating condition: train {n['train']}, validation "
               f"{n['validation']}, test {n['test']} cases")
+        print(_calibration_line(folds, trained, why))
         for part in ("validation", "test"):
             if n[part] == 0:
                 continue
@@ -592,6 +605,39 @@ def cmd_evaluate(args) -> int:
             diag.save(path)
             print(f"saved {kind} diagnoser to {path}", file=sys.stderr)
     return 0
+
+
+#: Folds of the cross-fitted calibration of ``railrig train`` by default (as ``evaluate``)
+TRAIN_FOLDS = 5
+
+
+def _training_folds(requested: int | None, train) -> int:
+    """The folds of ``train``'s cross-fitted calibration: ``requested`` (0: none), or by
+    default :data:`TRAIN_FOLDS`, fewer when the training part has fewer operating conditions
+    (0 below two: nothing to hold out)."""
+    conditions = len(set(train["group"].values.tolist())) if train.sizes["case"] else 0
+    if requested is None:
+        return min(TRAIN_FOLDS, conditions) if conditions >= 2 else 0
+    if requested < 0 or requested == 1:
+        raise InputError(f"--folds must be 0 (uncalibrated) or at least 2, got {requested}")
+    if requested > conditions:
+        raise InputError(f"--folds {requested}: the training part has {conditions} operating "
+                         f"condition(s); give at most {conditions} folds (or 0: uncalibrated)")
+    return requested
+
+
+def _calibration_line(folds: int, trained: dict, why: str = "") -> str:
+    """What ``railrig train`` says about the calibration of the diagnosers it made."""
+    if why:
+        return (f"not calibrated ({why}; the default cross-fitting needs that, --folds 0 "
+                "skips it): the confidences are not probabilities")
+    if not folds:
+        return ("not calibrated (--folds 0, or fewer than two operating conditions to train "
+                "on): the confidences are not probabilities")
+    temps = ", ".join(f"{kind} T {getattr(d, 'temperature', 1.0):.3g}"
+                      for kind, d in trained.items())
+    return (f"calibrated by cross-fitting, {folds} folds by operating condition of the "
+            f"training part ({temps})")
 
 
 def _training_model(args, ds):
