@@ -470,3 +470,31 @@ def test_hydraulic_stand_low_frequency_within_goal(name):
               / np.abs(_dense(bal, s, refine=True)).max(axis=(0, 2))[None, :, None]).max(
         axis=(1, 2))
     assert np.all(actual <= form.probe_errors[np.isin(form.probes, passing)] + 2e-11)
+
+
+def test_peak_probes_find_the_residue_errors_next_to_damped_modes():
+    """The freight wagon on the servo-hydraulic stand, 2 000 frequencies 0.1–60 Hz: next to
+    its 6.4 and 6.7 Hz modes (damping ratio 0.07, not lightly damped, so not pole
+    candidates) the plain modal sum is off by 5.7e-10 of the longitudinal floor
+    acceleration's largest |H| (its residues' errors, δKₖ/(s − λₖ)), where the a-priori
+    bound of the eigenvalue errors says 3e-12: no probe ran there and the result kept that
+    error.  The peak probes (the poles of the largest terms relative to an output's scale,
+    within PEAK_PROBE_SHARE of the sum's cost) probe those modes and refine around them."""
+    sys_ = railrig.state_space(railrig.load_model("freight-wagon-hydraulic-stand"))
+    f = np.linspace(0.1, 60.0, 2000)
+    s = 2j * np.pi * f
+    ref = _dense(sys_, s, refine=True)
+    scale = np.abs(ref).max(axis=(0, 2))
+    frf = frequency_response(sys_, f)
+    out = np.transpose(frf.values, (2, 0, 1)) - sys_.D[None] - s[:, None, None] * sys_.D1[None]
+    err = (np.abs(out - ref) / scale[None, :, None]).max(axis=(1, 2))
+    # half the 1e-9 goal: the route refines where a probe changes by more than REFINE_TOL =
+    # 3e-10 (measured 2.2e-10 with the peak probes, 5.7e-10 without them; the refined dense
+    # reference is within ~1e-12)
+    assert err.max() <= 5e-10
+    band = (f > 5.8) & (f < 7.4)
+    form, _ = fr.modal_form(sys_)
+    form.evaluate_auto(s)
+    probed = f[form.probes]
+    assert np.any((probed > 6.2) & (probed < 6.9))      # a probe next to the two modes
+    assert err[band].max() <= 5e-10

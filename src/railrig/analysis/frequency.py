@@ -113,6 +113,11 @@ REFINE_TOL = 3.0e-10  # a third of the 1e-9 accuracy target (relative to a dense
 BOUND_SAFETY = 100.0
 #: Spread probes run whatever the bound says
 SAFETY_PROBES = 4
+#: Largest cost of the peak probes (:meth:`ModalForm.evaluate_auto`), as a share of the plain
+#: modal sum's GEMM: a probe refines every input column at one frequency, ~8 n² m real
+#: operations against 4 F r p m for the sum, so a small model (n = 64, 2 000 frequencies,
+#: 10 outputs) affords ~40 peak probes and a model of 1 000 states one or two
+PEAK_PROBE_SHARE = 0.25
 #: An output whose largest |H| stays below ZERO_OUTPUT of ‖cₒ‖ max ‖x‖ (its row of C times
 #: the largest state response; ~5 000 eps, where the smallest real output of the benchmark
 #: families is 7e-7 and exactly-zero ones 1e-28 refined, ~eps plain) is zero to rounding and
@@ -1127,6 +1132,41 @@ class ModalForm:
         b = (g @ (self._mode_errors()[:, None] * K)) / scale[None, :]
         return b.max(axis=1, initial=0.0)
 
+    def _peak_probes(self, s: np.ndarray, h: np.ndarray, taken: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """Grid indices (and their poles) of the peak probes: the grid point nearest to the
+        poles in the span of the grid whose modal terms peak highest relative to an
+        output's scale, ``Pₖ = maxₒ |cₒvₖ| maxᵢ |wₖbᵢ| / (|Re λₖ| Sₒ)`` (the term's size at
+        resonance), in decreasing order, as many as cost at most ``PEAK_PROBE_SHARE`` of the
+        plain sum's GEMM; points probed already are skipped.
+
+        The a-priori bound (:meth:`rounding_bound`) models the eigenvalue errors only; an
+        error of a residue shows as ``δKₖ/(s − λₖ)``, largest next to the poles of the
+        largest terms whatever their damping (measured on the freight wagon on the
+        servo-hydraulic stand: 5.7e-10 of an output's largest |H| next to its 6.4 and 6.7 Hz
+        modes, ζ = 0.07, where the bound said 3e-12)."""
+        F = len(s)
+        n, m = self.A.shape[0], self.B.shape[1]
+        p, r = self.C.shape[0], len(self.lam)
+        budget = int(PEAK_PROBE_SHARE * 4.0 * F * r * p * m / max(8.0 * n * n * m, 1.0))
+        lam = self.lam
+        mag, ss = np.abs(lam), np.abs(s)
+        inband = ((lam.imag >= 0) & (lam.real < 0) & (mag >= 0.5 * ss.min(initial=np.inf))
+                  & (mag <= 2.0 * ss.max(initial=0.0)))
+        idx = np.flatnonzero(inband)
+        if budget <= 0 or not len(idx) or F == 0:
+            return np.zeros(0, dtype=int), np.zeros(0, dtype=complex)
+        scale = self._scales(s, h)
+        K = np.abs(self.CV[:, idx]).T * np.abs(self.WB[idx]).max(axis=1)[:, None]  # (k, p)
+        peak = (K / scale[None, :]).max(axis=1) / np.abs(lam[idx].real)
+        order = idx[np.argsort(-peak, kind="stable")]
+        at = _nearest(s, lam[order])
+        fresh = ~np.isin(at, taken)
+        at, poles = at[fresh], lam[order][fresh]
+        _, first = np.unique(at, return_index=True)      # one probe per grid point
+        keep = np.sort(first)[:budget]
+        return at[keep], poles[keep]
+
     def evaluate_auto(self, s: np.ndarray) -> tuple[np.ndarray, bool]:
         """The plain modal sum, checked by residual refinement at probe frequencies and
         refined where a probe changes by more than ``REFINE_TOL`` of an output's largest |H|.
@@ -1137,7 +1177,9 @@ class ModalForm:
         undamped 1.05 Hz longitudinal mode, ζ = 5e-5).  A candidate is probed only where the
         a-priori bound (:meth:`rounding_bound`) times ``BOUND_SAFETY`` exceeds the tolerance;
         ``SAFETY_PROBES`` of the spread points are always probed (they check what the bound
-        does not model).  A failing pole probe refines the grid points within the radius where
+        does not model), and the peak probes (:meth:`_peak_probes`: next to the poles of the
+        largest terms, for the residue errors the bound does not model).  A failing pole or
+        peak probe refines the grid points within the radius where
         the 1/|s − λ| growth stays above the tolerance (1.5 times it, for safety), a failing
         spread probe the whole grid.
 
@@ -1166,6 +1208,8 @@ class ModalForm:
                                                                       SAFETY_PROBES)).astype(int))]
         probe = np.unique(np.concatenate(
             [always, [k for k in candidates.tolist() if bound[k] > REFINE_TOL]])).astype(int)
+        peaks, peak_lam = self._peak_probes(s, h, probe)
+        probe = np.unique(np.concatenate([probe, peaks])).astype(int)
         self.probes = probe        # the probed grid indices of the last call (for inspection)
         # every input column refined at the probes: a random combination of the columns
         # (formerly two for more than two inputs, at a quarter of the cost for the coach's 8)
@@ -1182,12 +1226,12 @@ class ModalForm:
         failing = probe[err > REFINE_TOL]
         if not len(failing):
             return h, False
-        if not np.all(np.isin(failing, near)):
+        if not np.all(np.isin(failing, np.concatenate([near, peaks]))):
             return self.evaluate_refined(s), True
         # only pole probes fail: refine around each of their poles
         err_at = dict(zip(probe.tolist(), err.tolist(), strict=True))
         local = np.zeros(F, dtype=bool)
-        for k, lk in zip(near.tolist(), lam, strict=True):
+        for k, lk in zip([*near.tolist(), *peaks.tolist()], [*lam, *peak_lam], strict=True):
             if err_at.get(k, 0.0) > REFINE_TOL:
                 radius = 1.5 * abs(s[k] - lk) * err_at[k] / REFINE_TOL
                 local |= np.abs(s - lk) <= radius
