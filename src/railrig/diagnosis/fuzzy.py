@@ -115,6 +115,18 @@ dominated by model error (scatter, nonlinearity) weighs less than in the Gaussia
 each ``ν`` of :data:`TAIL_GRID` and ∞ at its own calibration (temperature and healthy
 offset) and pair penalty, the out-of-fold log-loss compared with the one-standard-error
 rule towards ``ν = ∞`` (:func:`choose_tail`).
+
+*Top-label calibration* (pattern inference, set by the protocol's cross-fitting): after the
+temperature and healthy offset, the top confidence ``c`` alone is mapped to
+``c' = σ(w·[1, ℓ, t, t ℓ])``, ``ℓ = ln(c/(1 − c))``, ``t`` the diagnoser's own severity
+estimate ``ŝ`` (the lost fraction at the nearest point of the best-scoring single-fault
+curve) mapped linearly from the curves' severity range ``[s_lo, s_hi]`` to ``[−1, 1]`` and
+clipped; the other suspects are rescaled by ``(1 − c')/(1 − c)`` and the order of the
+suspects is kept exactly (:func:`railrig.diagnosis.protocol.top_label_map`; fitted and
+chosen by :func:`railrig.diagnosis.protocol.choose_top_label`).  Measured reason: one
+temperature fitted on a 30–80 % severity mixture leaves the top confidence of the
+mid-severity and healthy cases too low, and a calibration of all logits by ``ŝ`` changes
+the order of the suspects.
 """
 
 from __future__ import annotations
@@ -348,6 +360,11 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         self.temperature = float(temperature)  # calibration, see railrig.diagnosis.calibrate
         # log-prior offset of the healthy class after the temperature (calibration)
         self.healthy_offset = 0.0
+        # top-label calibration (pattern inference): {"weights": w (4), "cap": c_max} of
+        # railrig.diagnosis.protocol.top_label_map, or None; and the held-fold log-losses
+        # of its choice
+        self.top_label: dict[str, Any] | None = None
+        self.top_label_loss: dict[str, float] = {}
         self.feature_names: list[str] = []
         self.feature_set: dict[str, Any] | None = None
         self.baseline: np.ndarray | None = None  # (3, n_features)
@@ -363,6 +380,30 @@ class FuzzyDiagnoser(RecordingDiagnoser):
     @property
     def labels(self) -> list[str]:
         return [r["label"] for r in self.rules] + [HEALTHY]
+
+    @property
+    def supports_top_label(self) -> bool:
+        """Whether the cross-fitting may fit a top-label calibration (pattern inference)."""
+        return self.inference == "pattern"
+
+    def calibration_covariate(self, ds: xr.Dataset) -> np.ndarray:
+        """The covariate ``t`` in ``[−1, 1]`` of the top-label calibration of each case of
+        ``ds`` (module docstring), from the diagnoser's output only, shape (cases,)."""
+        if self.inference != "pattern":
+            raise InputError("the top-label calibration needs the pattern inference")
+        z = self.normalised(ds["features"].values, ds["payload_kg"].values,
+                            ds["speed_m_s"].values)
+        logit, sev, _ = self._pattern_logits(z)
+        return self._severity_covariate(logit, sev)
+
+    def _severity_covariate(self, logit: np.ndarray, sev: np.ndarray) -> np.ndarray:
+        n = len(self.rules)
+        if n == 0 or len(self.factors) < 2:
+            return np.zeros(logit.shape[0])
+        best = np.argmax(logit[:, :n], axis=1)
+        s_hat = sev[np.arange(sev.shape[0]), best]
+        lo, hi = 1.0 - max(self.factors), 1.0 - min(self.factors)
+        return np.clip(2.0 * (s_hat - 0.5 * (lo + hi)) / (hi - lo), -1.0, 1.0)
 
     def fit(self, train: xr.Dataset, model: Model,
             candidates: Sequence[str] | None = None) -> FuzzyDiagnoser:
@@ -694,18 +735,20 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         return dist ** 2, pd ** 2, self.labels + names
 
     def _rank_pattern(self, z: np.ndarray) -> list[Diagnosis]:
+        from .protocol import calibrated_log_confidence, top_label_map
+
         logits, sev, labels = self._pattern_logits(z)
-        T = self.temperature
-        out = []
-        for lg, sv in zip(logits, sev, strict=True):
-            logit = lg / T
-            logit[len(self.rules)] += self.healthy_offset  # the healthy column
-            conf = np.exp(logit - logit.max())
-            conf /= conf.sum()
-            order = np.argsort(-conf, kind="stable")
-            out.append(Diagnosis(tuple(Suspect(labels[i], float(conf[i]), float(sv[i]))
-                                       for i in order), self.kind))
-        return out
+        offset = np.zeros(logits.shape[1])
+        offset[len(self.rules)] = self.healthy_offset  # the healthy column
+        Q = calibrated_log_confidence(logits, self.temperature, offset)
+        orders = np.argsort(-Q, axis=1, kind="stable")  # the top-label map keeps it
+        if self.top_label is not None:
+            Q = top_label_map(Q, self._severity_covariate(logits, sev),
+                              np.asarray(self.top_label["weights"], float),
+                              float(self.top_label["cap"]))
+        conf = np.exp(Q)
+        return [Diagnosis(tuple(Suspect(labels[i], float(c[i]), float(sv[i])) for i in order),
+                          self.kind) for c, sv, order in zip(conf, sev, orders, strict=True)]
 
     def rank(self, features: np.ndarray, payload_kg: float, speed_m_s: float) -> Diagnosis:
         """Ranked suspects for one feature vector under a known operating condition."""
@@ -737,7 +780,8 @@ class FuzzyDiagnoser(RecordingDiagnoser):
                 "feature_set": self.feature_set, "baseline": self.baseline.tolist(),
                 "sigma": self.sigma.tolist(), "rules": self.rules,
                 "reference": self.reference, "temperature": self.temperature,
-                "healthy_offset": self.healthy_offset, "shrinkage": self.shrinkage,
+                "healthy_offset": self.healthy_offset, "top_label": self.top_label,
+                "top_label_loss": self.top_label_loss, "shrinkage": self.shrinkage,
                 "inference": self.inference, "smooth": [bool(v) for v in self.smooth],
                 "pair_penalty": self.pair_penalty, "metric": self.metric,
                 "tail": None if np.isinf(self.tail) else self.tail,
@@ -764,6 +808,11 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         out.reference = dict(doc.get("reference", {}))
         out.pair_penalty = float(doc.get("pair_penalty", PAIR_PENALTY))
         out.healthy_offset = float(doc.get("healthy_offset", 0.0))
+        out.top_label = _top_label_from(doc.get("top_label"))
+        if out.top_label is not None and out.inference != "pattern":
+            raise InputError("diagnoser file: 'top_label' needs the pattern inference")
+        out.top_label_loss = {str(k): float(v)
+                              for k, v in (doc.get("top_label_loss") or {}).items()}
         tail = doc.get("tail")
         try:
             out.tail = np.inf if tail is None else float(tail)
@@ -801,6 +850,25 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         from ..io import atomic_write_text
 
         atomic_write_text(path, json.dumps(self.to_dict(), indent=1) + "\n")
+
+
+def _top_label_from(value: Any) -> dict[str, Any] | None:
+    """The ``top_label`` field of a diagnoser file, checked: null, or ``weights`` (four
+    finite numbers) and ``cap`` (a number in (0, 1))."""
+    if value is None:
+        return None
+    expected = ("diagnoser file: 'top_label' must be null or {\"weights\": four finite "
+                "numbers, \"cap\": a number in (0, 1)}")
+    if not isinstance(value, dict) or set(value) != {"weights", "cap"}:
+        raise InputError(f"{expected}, got {value!r}")
+    try:
+        w = [float(v) for v in value["weights"]]
+        cap = float(value["cap"])
+    except (TypeError, ValueError) as err:
+        raise InputError(f"{expected}, got {value!r}") from err
+    if len(w) != 4 or not np.all(np.isfinite(w)) or not 0.0 < cap < 1.0:
+        raise InputError(f"{expected}, got {value!r}")
+    return {"weights": w, "cap": cap}
 
 
 def fuzzy_trainer(train: xr.Dataset, model: Model, inference: str = "pattern",

@@ -66,7 +66,9 @@ __all__ = ["calibrate", "fit_temperature", "fit_temperature_offset",
            "calibrated_log_confidence", "cross_fit", "CrossFit", "condition_folds",
            "expected_calibration_error", "ece_sampling", "distinguishability", "score",
            "score_novel", "HeldOutScore", "NovelScore", "run_protocol", "ProtocolResult",
-           "plot_reliability", "DISTINGUISH_SIGMAS", "pair_distinguishability"]
+           "plot_reliability", "DISTINGUISH_SIGMAS", "pair_distinguishability",
+           "fit_top_label", "top_label_map", "top_label_design", "top_label_log_odds",
+           "choose_top_label", "TOP_LABEL_PRIOR"]
 
 DISTINGUISH_SIGMAS = 3.0  # pattern distance (in σ) below which two faults look alike
 
@@ -209,6 +211,193 @@ def _set_calibration(diagnoser, L: np.ndarray, cols: np.ndarray, labels) -> None
             L, cols, list(labels).index(HEALTHY))
     else:
         diagnoser.temperature = fit_temperature(L, cols)
+    if hasattr(diagnoser, "top_label"):
+        diagnoser.top_label = None  # fitted on the earlier calibration: not valid with this
+
+
+TOP_LABEL_PRIOR = 2.5  # prior sd of each top-label weight about the identity map
+
+
+def top_label_design(log_odds: np.ndarray, covariate: np.ndarray) -> np.ndarray:
+    """Inputs ``x = [1, ℓ, t, t ℓ]`` of the top-label recalibration: ``ℓ = ln(c/(1 − c))``
+    the log-odds of the top confidence ``c`` and ``t`` a covariate of the case (for the
+    fuzzy diagnoser its own severity estimate mapped to ``[−1, 1]``), shape (cases, 4)."""
+    ell = np.asarray(log_odds, float)
+    t = np.asarray(covariate, float)
+    return np.column_stack([np.ones_like(ell), ell, t, t * ell])
+
+
+def top_label_log_odds(log_confidence: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                            np.ndarray]:
+    """Per case of calibrated log confidences (rows normalised): the top column, the
+    log-odds ``ln c − ln(1 − c)`` of the top confidence and ``ln(1 − c)`` (the log-sum-exp
+    of the other columns, so that ``c`` near 1 loses no digits)."""
+    from scipy.special import logsumexp
+
+    Q = np.asarray(log_confidence, float)
+    rows = np.arange(Q.shape[0])
+    top = np.argmax(Q, axis=1)
+    others = Q.copy()
+    others[rows, top] = -np.inf
+    rest = logsumexp(others, axis=1) if Q.shape[1] > 1 else np.full(Q.shape[0], -np.inf)
+    return top, Q[rows, top] - rest, rest
+
+
+def fit_top_label(log_odds: np.ndarray, covariate: np.ndarray, correct: np.ndarray, *,
+                  prior_scale: float = TOP_LABEL_PRIOR) -> np.ndarray:
+    """Weights ``w`` of the top-label recalibration ``c' = σ(x·w)``
+    (:func:`top_label_design`) by the binary log-likelihood of "the top answer is right"
+    (Platt's logistic map of a score, J. Platt, in *Advances in Large Margin Classifiers*,
+    MIT Press 1999, with a covariate of the case as in the calibration of the top label
+    alone, C. Gupta, A. Ramdas, "Top-label calibration and multiclass-to-binary
+    reductions", ICLR 2022), with a Gaussian prior ``w ~ N(w₀, s² I)`` about the identity
+    map ``w₀ = [0, 1, 0, 0]`` (maximum a posteriori; ``s`` = ``prior_scale``, the scale
+    A. Gelman, A. Jakulin, M. G. Pittau, Y.-S. Su, "A weakly informative default prior
+    distribution for logistic and other regression models", Ann. Appl. Stat. 2 (2008)
+    1360–1383, propose for logistic coefficients).  The prior keeps the weights finite
+    where the cases are separable (a region of all-right answers), which the likelihood
+    alone would send to confidence 1.  The objective is convex (a sum of log-partition
+    functions of affine scores plus a quadratic), so the minimum found is the global one.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``w``, shape (4,).
+    """
+    from scipy.optimize import minimize
+    from scipy.special import expit
+
+    X = top_label_design(log_odds, covariate)
+    y = np.asarray(correct, float)
+    if X.shape[0] == 0:
+        raise InputError("no prediction to fit a top-label calibration on")
+    if not prior_scale > 0:
+        raise InputError(f"prior_scale must be > 0, got {prior_scale}")
+    lam = 1.0 / float(prior_scale) ** 2
+    w0 = np.array([0.0, 1.0, 0.0, 0.0])
+
+    def objective(w: np.ndarray) -> tuple[float, np.ndarray]:
+        s = X @ w
+        d = w - w0
+        value = float(np.sum(np.logaddexp(0.0, s) - y * s) + 0.5 * lam * d @ d)
+        return value, X.T @ (expit(s) - y) + lam * d
+
+    res = minimize(objective, w0, jac=True, method="L-BFGS-B")
+    return np.asarray(res.x, float)
+
+
+def top_label_map(log_confidence: np.ndarray, covariate: np.ndarray, weights: np.ndarray,
+                  cap: float) -> np.ndarray:
+    """Recalibrated log confidences: the top confidence ``c`` becomes ``c' = σ(x·w)``
+    (:func:`fit_top_label`), the others are rescaled by ``(1 − c')/(1 − c)``, so they keep
+    their ratios and sum to ``1 − c'``.
+
+    Two bounds keep the map honest: ``c' ≥ p₂/(1 − c + p₂)`` (``p₂`` the second
+    confidence; then ``c' ≥ p₂'`` and the order of the suspects is the one before), and
+    ``c' ≤ max(c, cap)``, ``cap = (n + 1)/(n + 2)`` for ``n`` fitted cases (Laplace's rule
+    of succession: ``n`` right answers support no more than that), so that the map never
+    raises a confidence beyond what the fitted cases support.  Both bounds are applied on
+    the log-odds.
+
+    Parameters
+    ----------
+    log_confidence : numpy.ndarray
+        Calibrated log confidences, (cases, classes), each row normalised.
+    covariate : numpy.ndarray
+        ``t`` of each case, (cases,).
+    weights : numpy.ndarray
+        ``w`` of :func:`fit_top_label`.
+    cap : float
+        Upper bound of a raised confidence, in (0, 1).
+    """
+    Q = np.asarray(log_confidence, float)
+    top, ell, rest = top_label_log_odds(Q)
+    finite = np.isfinite(ell)  # a case with one possible class keeps confidence 1
+    e = np.where(finite, ell, 0.0)
+    s = top_label_design(e, covariate) @ np.asarray(weights, float)
+    rows = np.arange(Q.shape[0])
+    others = Q.copy()
+    others[rows, top] = -np.inf
+    second = others.max(axis=1) if Q.shape[1] > 1 else np.full(Q.shape[0], -np.inf)
+    low = second - np.where(finite, rest, 0.0)  # logit of p2 / (1 - c + p2)
+    high = np.maximum(e, math.log(cap / (1.0 - cap)))
+    s = np.clip(s, low, high)
+    out = Q - np.where(finite, rest, 0.0)[:, None] - np.logaddexp(0.0, s)[:, None]
+    out[rows, top] = -np.logaddexp(0.0, -s)
+    return np.where(finite[:, None], out, Q)
+
+
+def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
+                     covariate: np.ndarray, folds: Sequence[np.ndarray],
+                     offset_column: int | None) -> tuple[np.ndarray | None, dict[str, float]]:
+    """Whether to recalibrate the top label, from the out-of-fold predictions alone.
+
+    For each fold, the temperature (and offset, :func:`fit_temperature_offset`) and the
+    top-label weights (:func:`fit_top_label`) are fitted on the other folds' out-of-fold
+    predictions and score the fold's cases (binary log-loss of "top answer right"): the
+    map is kept only where its mean held-fold log-loss is lower than that of the global
+    calibration alone by more than the standard error of the paired difference (the
+    one-standard-error rule, Hastie, Tibshirani, Friedman, 2nd ed., §7.10).  Kept, it is
+    fitted on all cases at the calibration fitted on all of them.
+
+    Parameters
+    ----------
+    log_confidence : numpy.ndarray
+        Untempered out-of-fold log confidences, (cases, classes).
+    truth_column : numpy.ndarray
+        Column of each case's true class.
+    covariate : numpy.ndarray
+        ``t`` of each case.
+    folds : sequence of numpy.ndarray
+        Row indices of each fold (every row in one fold).
+    offset_column : int or None
+        Column of the class with a log-prior offset (the fuzzy diagnoser's healthy class).
+
+    Returns
+    -------
+    (weights or None, held-fold log-losses)
+        The dict has ``global``, ``top_label`` (mean binary log-losses) and
+        ``standard_error``.
+    """
+    L = np.asarray(log_confidence, float)
+    cols = np.asarray(truth_column, int)
+    t = np.asarray(covariate, float)
+
+    def calibrated(rows: np.ndarray) -> np.ndarray:
+        if offset_column is None:
+            return calibrated_log_confidence(L, fit_temperature(L[rows], cols[rows]))
+        T, b = fit_temperature_offset(L[rows], cols[rows], offset_column)
+        off = np.zeros(L.shape[1])
+        off[offset_column] = b
+        return calibrated_log_confidence(L, T, off)
+
+    everyone = np.arange(L.shape[0])
+    loss_global = np.zeros(L.shape[0])
+    loss_top = np.zeros(L.shape[0])
+    for held in folds:
+        rest = np.setdiff1d(everyone, held)
+        Q = calibrated(rest)
+        top, ell, _ = top_label_log_odds(Q)
+        right = top == cols
+        if right[rest].all() or not right[rest].any():
+            return None, {}  # all right (or all wrong) on some folds: nothing to fit
+        w = fit_top_label(ell[rest], t[rest], right[rest])
+        n = rest.size
+        Qm = top_label_map(Q[held], t[held], w, (n + 1.0) / (n + 2.0))
+        for Qx, loss in ((Q[held], loss_global), (Qm, loss_top)):
+            tp, lo, _ = top_label_log_odds(Qx)
+            # -ln c for a right top answer, -ln(1 - c) for a wrong one, from the log-odds
+            loss[held] = np.where(tp == cols[held], np.logaddexp(0.0, -lo),
+                                  np.logaddexp(0.0, lo))
+    gain = loss_global - loss_top
+    se = float(np.std(gain, ddof=1) / math.sqrt(gain.size)) if gain.size > 1 else 0.0
+    losses = {"global": float(loss_global.mean()), "top_label": float(loss_top.mean()),
+              "standard_error": se}
+    if not gain.mean() > se:
+        return None, losses
+    Q = calibrated(everyone)
+    top, ell, _ = top_label_log_odds(Q)
+    return fit_top_label(ell, t, top == cols), losses
 
 
 LOG_ZERO = math.log(1e-300)  # log confidence of a class a fold's diagnoser never saw
@@ -270,6 +459,8 @@ def cross_fit(trainer: Callable[[xr.Dataset], Any], train: xr.Dataset, *, n_fold
     col = {lb: i for i, lb in enumerate(labels)}
     L = np.full((len(truth), len(labels)), LOG_ZERO)
     dist = np.full(len(truth), np.nan)
+    # the top-label calibration's covariate of each case, from its fold's diagnoser
+    covariate = np.zeros(len(truth)) if getattr(final, "supports_top_label", False) else None
     for k, held in enumerate(folds, start=1):
         rest = np.setdiff1d(np.arange(len(truth)), held)
         try:
@@ -284,10 +475,22 @@ def cross_fit(trainer: Callable[[xr.Dataset], Any], train: xr.Dataset, *, n_fold
             if lb in col:
                 L[held, col[lb]] = np.maximum(Lk[:, j], LOG_ZERO)
         named = [lab_k[j] for j in np.argmax(Lk, axis=1)]
+        if covariate is not None:
+            covariate[held] = sub.calibration_covariate(train.isel(case=held))
         test = NoveltyTest().fit(F[rest], p[rest], v[rest], [truth[k] for k in rest])
         dist[held] = test.distance(F[held], p[held], v[held], named)
     rows = np.array([k for k, t in enumerate(truth) if t in col])
-    _set_calibration(final, L[rows], np.array([col[truth[k]] for k in rows]), labels)
+    cols = np.array([col[truth[k]] for k in rows])
+    _set_calibration(final, L[rows], cols, labels)
+    if covariate is not None:
+        where = {r: i for i, r in enumerate(rows)}
+        fold_rows = [np.array([where[r] for r in held if r in where], int) for held in folds]
+        weights, losses = choose_top_label(
+            L[rows], cols, covariate[rows], fold_rows,
+            list(labels).index(HEALTHY) if HEALTHY in labels else None)
+        final.top_label = None if weights is None else {
+            "weights": [float(v) for v in weights], "cap": (rows.size + 1.0) / (rows.size + 2.0)}
+        final.top_label_loss = losses
     temperature = final.temperature
     novelty = NoveltyTest().fit(F, p, v, truth)
     threshold = novelty.set_threshold(dist, false_alarm)
