@@ -202,3 +202,34 @@ def test_the_fit_rejects_bad_input():
         fit_top_label(np.zeros(0), np.zeros(0), np.zeros(0, bool))
     with pytest.raises(InputError, match="prior_scale"):
         fit_top_label(np.zeros(3), np.zeros(3), np.ones(3, bool), prior_scale=0.0)
+
+
+def test_every_answer_right_still_gives_a_bounded_map():
+    # separable data (every top answer right): the likelihood alone has no finite optimum;
+    # with the prior the weights are finite and the cap bounds every raised confidence
+    rng = np.random.default_rng(16)
+    L = rng.normal(0.0, 1.0, (900, 3))
+    truth = np.argmax(L, axis=1)
+    t = rng.uniform(-1.0, 1.0, 900)
+    folds = np.array_split(rng.permutation(900), 3)
+    w, loss = choose_top_label(L, truth, t, folds, None)
+    assert set(loss) == {"global", "top_label", "standard_error"}
+    assert all(np.isfinite(v) for v in loss.values())
+    Q = log_softmax(L, axis=1)
+    _, ell, _ = top_label_log_odds(Q)
+    w_all = fit_top_label(ell, t, np.ones(900, bool))
+    assert np.all(np.isfinite(w_all))
+    cap = 901.0 / 902.0
+    M = top_label_map(Q, t, w_all, cap)
+    # nothing raised above Laplace's (n + 1)/(n + 2) for n = 900 (rounding: 1e-12)
+    assert np.all(np.exp(M.max(axis=1)) <= np.maximum(np.exp(Q.max(axis=1)), cap) + 1e-12)
+
+
+def test_a_new_calibration_drops_a_top_label_map_fitted_on_the_old_one():
+    from railrig.diagnosis.protocol import calibrate
+
+    fz, X = diagnoser_with_top_label([0.9, 0.8, 0.0, 0.0])
+    ds = as_dataset(X)
+    ds["label"] = ("case", np.array(["damper"] * 40 + ["healthy"] * 20))
+    calibrate(fz, ds)
+    assert fz.top_label is None

@@ -379,8 +379,7 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
         Q = calibrated(rest)
         top, ell, _ = top_label_log_odds(Q)
         right = top == cols
-        if right[rest].all() or not right[rest].any():
-            return None, {}  # all right (or all wrong) on some folds: nothing to fit
+        # (all right on these folds: the prior keeps the weights finite, the cap the map)
         w = fit_top_label(ell[rest], t[rest], right[rest])
         n = rest.size
         Qm = top_label_map(Q[held], t[held], w, (n + 1.0) / (n + 2.0))
