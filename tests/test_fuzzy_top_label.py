@@ -138,7 +138,7 @@ def test_the_map_is_chosen_where_it_helps_on_held_folds_and_not_elsewhere():
     assert loss["top_label"] < loss["global"] - loss["standard_error"]
     # a sharpness growing with t: the weight of t·ℓ is clearly positive (0.9-1.2 on six
     # seeds tried, standard error ~0.05 on 6000 cases; 0.3 is far below any of them)
-    assert w[3] > 0.3
+    assert w["weights"][3] > 0.3 and w["cap"] == pytest.approx(6001 / 6002, abs=1e-15)
     L, truth, t, folds = sharpness_cases(6000, True, rng)
     w, loss = choose_top_label(L, truth, t, folds, 3)
     # calibrated already: the four weights cannot beat the global calibration on held folds

@@ -122,7 +122,8 @@ temperature and healthy offset, the top confidence ``c`` alone is mapped to
 estimate ``ŝ`` (the lost fraction at the nearest point of the best-scoring single-fault
 curve) mapped linearly from the curves' severity range ``[s_lo, s_hi]`` to ``[−1, 1]`` and
 clipped; the other suspects are rescaled by ``(1 − c')/(1 − c)`` and the order of the
-suspects is kept exactly (:func:`railrig.diagnosis.protocol.top_label_map`; fitted and
+suspects is kept exactly; an answer naming a pair keeps its confidence (``ŝ`` is a
+single-fault severity) (:func:`railrig.diagnosis.protocol.top_label_map`; fitted and
 chosen by :func:`railrig.diagnosis.protocol.choose_top_label`).  Measured reason: one
 temperature fitted on a 30–80 % severity mixture leaves the top confidence of the
 mid-severity and healthy cases too low, and a calibration of all logits by ``ŝ`` changes
@@ -742,10 +743,11 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         offset[len(self.rules)] = self.healthy_offset  # the healthy column
         Q = calibrated_log_confidence(logits, self.temperature, offset)
         orders = np.argsort(-Q, axis=1, kind="stable")  # the top-label map keeps it
-        if self.top_label is not None:
+        if self.top_label is not None:  # answers naming one element or none
+            mapped = np.arange(Q.shape[1]) <= len(self.rules)
             Q = top_label_map(Q, self._severity_covariate(logits, sev),
                               np.asarray(self.top_label["weights"], float),
-                              float(self.top_label["cap"]))
+                              float(self.top_label["cap"]), mapped)
         conf = np.exp(Q)
         return [Diagnosis(tuple(Suspect(labels[i], float(c[i]), float(sv[i])) for i in order),
                           self.kind) for c, sv, order in zip(conf, sev, orders, strict=True)]

@@ -287,7 +287,7 @@ def fit_top_label(log_odds: np.ndarray, covariate: np.ndarray, correct: np.ndarr
 
 
 def top_label_map(log_confidence: np.ndarray, covariate: np.ndarray, weights: np.ndarray,
-                  cap: float) -> np.ndarray:
+                  cap: float, mapped: np.ndarray | None = None) -> np.ndarray:
     """Recalibrated log confidences: the top confidence ``c`` becomes ``c' = σ(x·w)``
     (:func:`fit_top_label`), the others are rescaled by ``(1 − c')/(1 − c)``, so they keep
     their ratios and sum to ``1 − c'``.
@@ -309,10 +309,15 @@ def top_label_map(log_confidence: np.ndarray, covariate: np.ndarray, weights: np
         ``w`` of :func:`fit_top_label`.
     cap : float
         Upper bound of a raised confidence, in (0, 1).
+    mapped : numpy.ndarray of bool, optional
+        Per class, whether a case whose top answer is that class is mapped (default all);
+        the other cases are returned as they are.
     """
     Q = np.asarray(log_confidence, float)
     top, ell, rest = top_label_log_odds(Q)
     finite = np.isfinite(ell)  # a case with one possible class keeps confidence 1
+    if mapped is not None:
+        finite &= np.asarray(mapped, bool)[top]
     e = np.where(finite, ell, 0.0)
     s = top_label_design(e, covariate) @ np.asarray(weights, float)
     rows = np.arange(Q.shape[0])
@@ -329,7 +334,8 @@ def top_label_map(log_confidence: np.ndarray, covariate: np.ndarray, weights: np
 
 def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
                      covariate: np.ndarray, folds: Sequence[np.ndarray],
-                     offset_column: int | None) -> tuple[np.ndarray | None, dict[str, float]]:
+                     offset_column: int | None, mapped: np.ndarray | None = None
+                     ) -> tuple[dict[str, Any] | None, dict[str, float]]:
     """Whether to recalibrate the top label, from the out-of-fold predictions alone.
 
     For each fold, the temperature (and offset, :func:`fit_temperature_offset`) and the
@@ -338,7 +344,10 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
     map is kept only where its mean held-fold log-loss is lower than that of the global
     calibration alone by more than the standard error of the paired difference (the
     one-standard-error rule, Hastie, Tibshirani, Friedman, 2nd ed., §7.10).  Kept, it is
-    fitted on all cases at the calibration fitted on all of them.
+    fitted on all cases at the calibration fitted on all of them.  Only the cases whose top
+    answer is a ``mapped`` class are fitted and mapped (for the fuzzy diagnoser the single
+    faults and healthy: its covariate, a severity on the best single-fault curve, says
+    nothing of an answer naming a pair); the cap is Laplace's for their number.
 
     Parameters
     ----------
@@ -352,16 +361,20 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
         Row indices of each fold (every row in one fold).
     offset_column : int or None
         Column of the class with a log-prior offset (the fuzzy diagnoser's healthy class).
+    mapped : numpy.ndarray of bool, optional
+        Per class, whether top answers of that class are mapped (default all).
 
     Returns
     -------
-    (weights or None, held-fold log-losses)
-        The dict has ``global``, ``top_label`` (mean binary log-losses) and
-        ``standard_error``.
+    (top_label or None, held-fold log-losses)
+        ``top_label``: ``{"weights": w, "cap": (n + 1)/(n + 2)}`` for :func:`top_label_map`
+        (``n`` fitted cases); the log-losses: ``global``, ``top_label`` (mean binary
+        log-losses over all cases) and ``standard_error``.
     """
     L = np.asarray(log_confidence, float)
     cols = np.asarray(truth_column, int)
     t = np.asarray(covariate, float)
+    fits = np.ones(L.shape[1], bool) if mapped is None else np.asarray(mapped, bool)
 
     def calibrated(rows: np.ndarray) -> np.ndarray:
         if offset_column is None:
@@ -379,10 +392,12 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
         Q = calibrated(rest)
         top, ell, _ = top_label_log_odds(Q)
         right = top == cols
+        use = rest[fits[top[rest]]]
+        if use.size == 0:
+            return None, {}  # no answer of a mapped class to fit on
         # (all right on these folds: the prior keeps the weights finite, the cap the map)
-        w = fit_top_label(ell[rest], t[rest], right[rest])
-        n = rest.size
-        Qm = top_label_map(Q[held], t[held], w, (n + 1.0) / (n + 2.0))
+        w = fit_top_label(ell[use], t[use], right[use])
+        Qm = top_label_map(Q[held], t[held], w, (use.size + 1.0) / (use.size + 2.0), fits)
         for Qx, loss in ((Q[held], loss_global), (Qm, loss_top)):
             tp, lo, _ = top_label_log_odds(Qx)
             # -ln c for a right top answer, -ln(1 - c) for a wrong one, from the log-odds
@@ -396,7 +411,9 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
         return None, losses
     Q = calibrated(everyone)
     top, ell, _ = top_label_log_odds(Q)
-    return fit_top_label(ell, t, top == cols), losses
+    use = everyone[fits[top]]
+    w = fit_top_label(ell[use], t[use], top[use] == cols[use])
+    return {"weights": [float(v) for v in w], "cap": (use.size + 1.0) / (use.size + 2.0)}, losses
 
 
 LOG_ZERO = math.log(1e-300)  # log confidence of a class a fold's diagnoser never saw
@@ -484,12 +501,10 @@ def cross_fit(trainer: Callable[[xr.Dataset], Any], train: xr.Dataset, *, n_fold
     if covariate is not None:
         where = {r: i for i, r in enumerate(rows)}
         fold_rows = [np.array([where[r] for r in held if r in where], int) for held in folds]
-        weights, losses = choose_top_label(
+        final.top_label, final.top_label_loss = choose_top_label(
             L[rows], cols, covariate[rows], fold_rows,
-            list(labels).index(HEALTHY) if HEALTHY in labels else None)
-        final.top_label = None if weights is None else {
-            "weights": [float(v) for v in weights], "cap": (rows.size + 1.0) / (rows.size + 2.0)}
-        final.top_label_loss = losses
+            list(labels).index(HEALTHY) if HEALTHY in labels else None,
+            np.array([len(faulty_elements(lb)) <= 1 for lb in labels]))
     temperature = final.temperature
     novelty = NoveltyTest().fit(F, p, v, truth)
     threshold = novelty.set_threshold(dist, false_alarm)
