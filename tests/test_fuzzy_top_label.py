@@ -233,3 +233,20 @@ def test_a_new_calibration_drops_a_top_label_map_fitted_on_the_old_one():
     ds["label"] = ("case", np.array(["damper"] * 40 + ["healthy"] * 20))
     calibrate(fz, ds)
     assert fz.top_label is None
+
+
+def test_answers_of_classes_not_mapped_keep_their_confidences():
+    rng = np.random.default_rng(17)
+    Q = log_softmax(rng.normal(0.0, 2.0, (2000, 5)), axis=1)
+    mapped = np.array([True, True, True, False, False])  # e.g. two pair classes last
+    M = top_label_map(Q, rng.uniform(-1, 1, 2000), np.array([1.0, 1.5, 0.5, 0.5]), 0.99,
+                      mapped)
+    top = np.argmax(Q, axis=1)
+    kept = ~mapped[top]
+    assert kept.any() and (~kept).any()
+    # untouched rows are returned as they are (bit for bit); a mapped row is changed unless
+    # its confidence is already above the cap (which never lowers it)
+    np.testing.assert_array_equal(M[kept], Q[kept])
+    same = np.abs(M - Q).max(axis=1) < 1e-12
+    assert np.all(np.exp(Q.max(axis=1))[~kept & same] >= 0.99)
+    assert np.mean(same[~kept]) < 0.5

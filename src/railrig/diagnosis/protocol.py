@@ -17,7 +17,11 @@ The protocol
    its averaged probabilities.  For the fuzzy diagnoser (a diagnoser with a
    ``healthy_offset``) a log-prior offset ``b`` of the healthy class is fitted with ``T``
    (:func:`fit_temperature_offset`: ``softmax(L/T + b e_healthy)``, two parameters).  The
-   diagnoser trained on the whole set keeps ``T`` (and ``b``).  The
+   diagnoser trained on the whole set keeps ``T`` (and ``b``).  For a diagnoser that offers
+   it (the fuzzy pattern diagnoser) the top confidence alone is then recalibrated with a
+   covariate of the case, the order of the suspects kept (:func:`choose_top_label`,
+   :func:`top_label_map`; top-label calibration, Gupta and Ramdas, ICLR 2022), where that
+   lowers the held-fold log-loss by more than its standard error.  The
    same folds set the threshold of the "unknown" distance test
    (:class:`~railrig.diagnosis.novelty.NoveltyTest`): the ``1 − α`` quantile of the
    out-of-fold distances to the class each fold's diagnoser named, ``α`` the stated
