@@ -36,6 +36,10 @@ def test_train_calibrates_by_default_like_the_explicit_options(dataset, tmp_path
     text = capsys.readouterr().out
     # 4 operating conditions in the training part: 4 folds (the default 5 is capped)
     assert "calibrated by cross-fitting, 4 folds by operating condition" in text
+    # and what the model says the features can tell apart, as 'evaluate' prints it
+    fuzzy_line = [line for line in text.splitlines() if line.startswith(
+        ("the model says", "groups the model says"))]
+    assert len(fuzzy_line) == 1
     assert main(base + ["--folds", "4", "--fuzzy-inference", "pattern",
                         "-o", str(tmp_path / "explicit.json")]) == 0
     capsys.readouterr()

@@ -454,7 +454,7 @@ def cmd_train(args) -> int:
     from ..diagnosis import FuzzyDiagnoser, NeuralDiagnoser, compare, load_dataset
     from ..diagnosis.dataset import split_by_condition
     from ..diagnosis.fuzzy import fuzzy_trainer
-    from ..diagnosis.protocol import cross_fit
+    from ..diagnosis.protocol import cross_fit, distinguishability, distinguishability_line
 
     ds = load_dataset(args.dataset)
     try:
@@ -507,6 +507,9 @@ def cmd_train(args) -> int:
         print(f"split by operating condition: train {n['train']}, validation "
               f"{n['validation']}, test {n['test']} cases")
         print(_calibration_line(folds, trained, why))
+        if "fuzzy" in trained and trained["fuzzy"].inference == "pattern":
+            # what the model says the features can tell apart (as 'evaluate' prints it)
+            print(distinguishability_line(distinguishability(trained["fuzzy"])["groups"]))
         for part in ("validation", "test"):
             if n[part] == 0:
                 continue

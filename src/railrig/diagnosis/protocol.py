@@ -68,7 +68,8 @@ from .novelty import FALSE_ALARM, NoveltyTest
 
 __all__ = ["calibrate", "fit_temperature", "fit_temperature_offset",
            "calibrated_log_confidence", "cross_fit", "CrossFit", "condition_folds",
-           "expected_calibration_error", "ece_sampling", "distinguishability", "score",
+           "expected_calibration_error", "ece_sampling", "distinguishability",
+           "distinguishability_line", "score",
            "score_novel", "HeldOutScore", "NovelScore", "run_protocol", "ProtocolResult",
            "plot_reliability", "DISTINGUISH_SIGMAS", "pair_distinguishability",
            "fit_top_label", "top_label_map", "top_label_design", "top_label_log_odds",
@@ -614,6 +615,18 @@ def distinguishability(fuzzy, *, threshold: float = DISTINGUISH_SIGMAS) -> dict[
             "undetectable": undetectable, "groups": groups, "threshold": float(threshold)}
 
 
+def distinguishability_line(groups: Mapping[str, frozenset[str]]) -> str:
+    """One line for people: the groups of candidates the model says the features cannot tell
+    apart (``groups`` as :func:`distinguishability` returns them), or that there are none."""
+    same = sorted({tuple(sorted(g)) for g in groups.values() if len(g) > 1})
+    if same:
+        return ("groups the model says the features cannot tell apart (pattern distance < "
+                f"{DISTINGUISH_SIGMAS:g} sigma): "
+                + "; ".join("{" + ", ".join(g) + "}" for g in same))
+    return ("the model says every candidate is distinguishable with these features (pattern "
+            f"distances >= {DISTINGUISH_SIGMAS:g} sigma)")
+
+
 def pair_distinguishability(fuzzy, model, pairs: Sequence[str], *,
                             threshold: float = DISTINGUISH_SIGMAS) -> dict[str, Any]:
     """Which double faults the features cannot tell from a single fault, from the model
@@ -902,14 +915,7 @@ class ProtocolResult:
                          "and not unknown; maxconf: largest confidence of an answer not "
                          "called unknown; d/d* med: median distance to the named class over "
                          "the threshold")
-        same = sorted({tuple(sorted(g)) for lb, g in self.groups.items() if len(g) > 1})
-        if same:
-            lines.append("groups the model says the features cannot tell apart (pattern "
-                         f"distance < {DISTINGUISH_SIGMAS:g} sigma): "
-                         + "; ".join("{" + ", ".join(g) + "}" for g in same))
-        else:
-            lines.append("the model says every candidate is distinguishable with these features "
-                         f"(pattern distances >= {DISTINGUISH_SIGMAS:g} sigma)")
+        lines.append(distinguishability_line(self.groups))
         if self.pair_nearest:
             alike = {p: n for p, n in self.pair_nearest.items() if n[1] < DISTINGUISH_SIGMAS}
             closest = min(self.pair_nearest.items(), key=lambda kv: kv[1][1])
