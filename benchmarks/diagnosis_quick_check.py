@@ -59,8 +59,8 @@ def main() -> None:
     stem = d / f"{args.model}-quick{tag}"
     out = railrig("train", str(train), "--split", "1,0,0", "--repeats", "0", "-o", str(stem))
     print(f"$ railrig train {train.name} --split 1,0,0 --repeats 0 -o {stem.name}")
-    print("\n".join(line for line in out.splitlines() if line.startswith(("calibrated",
-                                                                           "not calibrated"))))
+    print("\n".join(line for line in out.splitlines() if line.startswith((
+        "calibrated", "not calibrated", "the model says", "groups the model says"))))
     right = {"neural": 0, "fuzzy": 0}
     unknown = {"neural": 0, "fuzzy": 0}
     print(f"{'fault':34s} {'diagnoser':9s} {'first suspect':22s} confidence  unknown")
