@@ -1132,11 +1132,12 @@ class ModalForm:
         b = (g @ (self._mode_errors()[:, None] * K)) / scale[None, :]
         return b.max(axis=1, initial=0.0)
 
-    def _peak_probes(self, s: np.ndarray, h: np.ndarray, taken: np.ndarray
+    def _peak_probes(self, s: np.ndarray, scale: np.ndarray, taken: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray]:
         """Grid indices (and their poles) of the peak probes: the grid point nearest to the
         poles in the span of the grid whose modal terms peak highest relative to an
-        output's scale, ``Pₖ = maxₒ |cₒvₖ| maxᵢ |wₖbᵢ| / (|Re λₖ| Sₒ)`` (the term's size at
+        output's scale ``Sₒ`` (``scale``, :meth:`_scales`), ``Pₖ = maxₒ |cₒvₖ| maxᵢ |wₖbᵢ| /
+        (|Re λₖ| Sₒ)`` (the term's size at
         resonance), in decreasing order, as many as cost at most ``PEAK_PROBE_SHARE`` of the
         plain sum's GEMM; points probed already are skipped.
 
@@ -1156,7 +1157,6 @@ class ModalForm:
         idx = np.flatnonzero(inband)
         if budget <= 0 or not len(idx) or F == 0:
             return np.zeros(0, dtype=int), np.zeros(0, dtype=complex)
-        scale = self._scales(s, h)
         K = np.abs(self.CV[:, idx]).T * np.abs(self.WB[idx]).max(axis=1)[:, None]  # (k, p)
         peak = (K / scale[None, :]).max(axis=1) / np.abs(lam[idx].real)
         order = idx[np.argsort(-peak, kind="stable")]
@@ -1208,7 +1208,9 @@ class ModalForm:
                                                                       SAFETY_PROBES)).astype(int))]
         probe = np.unique(np.concatenate(
             [always, [k for k in candidates.tolist() if bound[k] > REFINE_TOL]])).astype(int)
-        peaks, peak_lam = self._peak_probes(s, h, probe)
+        # the scales of the bound (over the candidates: an F × r pass over the whole grid
+        # for the zero-output test cost 10–20 ms at 1 000 states, measured)
+        peaks, peak_lam = self._peak_probes(s, scale, probe)
         probe = np.unique(np.concatenate([probe, peaks])).astype(int)
         self.probes = probe        # the probed grid indices of the last call (for inspection)
         # every input column refined at the probes: a random combination of the columns
