@@ -1151,10 +1151,7 @@ class ModalForm:
         p, r = self.C.shape[0], len(self.lam)
         budget = int(PEAK_PROBE_SHARE * 4.0 * F * r * p * m / max(8.0 * n * n * m, 1.0))
         lam = self.lam
-        mag, ss = np.abs(lam), np.abs(s)
-        inband = ((lam.imag >= 0) & (lam.real < 0) & (mag >= 0.5 * ss.min(initial=np.inf))
-                  & (mag <= 2.0 * ss.max(initial=0.0)))
-        idx = np.flatnonzero(inband)
+        idx = np.flatnonzero((lam.imag >= 0) & (lam.real < 0) & _in_span(lam, s))
         if budget <= 0 or not len(idx) or F == 0:
             return np.zeros(0, dtype=int), np.zeros(0, dtype=complex)
         K = np.abs(self.CV[:, idx]).T * np.abs(self.WB[idx]).max(axis=1)[:, None]  # (k, p)
@@ -1196,9 +1193,7 @@ class ModalForm:
         lam = self.lam[self.lam.imag >= 0]
         if self.q:
             lam = np.concatenate([lam, np.linalg.eigvals(self.T11)])
-        mag, ss = np.abs(lam), np.abs(s)
-        lam = lam[(-lam.real < 0.05 * mag) & (mag >= 0.5 * ss.min(initial=np.inf))
-                  & (mag <= 2.0 * ss.max(initial=0.0))]
+        lam = lam[(-lam.real < 0.05 * np.abs(lam)) & _in_span(lam, s)]
         near = _nearest(s, lam)
         candidates = np.unique(np.concatenate([spread, near]))
         scale = self._scales(s[candidates], h)
@@ -1240,6 +1235,14 @@ class ModalForm:
         idx = np.flatnonzero(local)
         h[idx] = self.evaluate_refined(s[idx])
         return h, True
+
+
+def _in_span(lam: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Whether each pole's modulus lies within the span of the grid ``s``, widened by a
+    factor 2 on either side (``0.5 min |s| ≤ |λ| ≤ 2 max |s|``): the poles next to which
+    the grid points are probed."""
+    mag, ss = np.abs(lam), np.abs(s)
+    return (mag >= 0.5 * ss.min(initial=np.inf)) & (mag <= 2.0 * ss.max(initial=0.0))
 
 
 def _nearest(s: np.ndarray, lam: np.ndarray) -> np.ndarray:

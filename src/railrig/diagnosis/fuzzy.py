@@ -392,8 +392,7 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         ``ds`` (module docstring), from the diagnoser's output only, shape (cases,)."""
         if self.inference != "pattern":
             raise InputError("the top-label calibration needs the pattern inference")
-        z = self.normalised(ds["features"].values, ds["payload_kg"].values,
-                            ds["speed_m_s"].values)
+        z = self._dataset_z(ds)
         logit, sev, _ = self._pattern_logits(z)
         return self._severity_covariate(logit, sev)
 
@@ -715,8 +714,7 @@ class FuzzyDiagnoser(RecordingDiagnoser):
 
     def log_confidences(self, ds: xr.Dataset) -> tuple[np.ndarray, list[str]]:
         """Untempered log confidences (cases × :attr:`labels`, up to a constant per case)."""
-        z = self.normalised(ds["features"].values, ds["payload_kg"].values,
-                            ds["speed_m_s"].values)
+        z = self._dataset_z(ds)
         if self.inference == "pattern":
             logit, _, labels = self._pattern_logits(z)
             # up to a constant per case: the best rule at 0, so that a floor on very
@@ -726,11 +724,15 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         with np.errstate(divide="ignore"):
             return np.log(deg / deg.sum(axis=1, keepdims=True)), self.labels
 
+    def _dataset_z(self, ds: xr.Dataset) -> np.ndarray:
+        """:meth:`normalised` features of the cases of a dataset."""
+        return self.normalised(ds["features"].values, ds["payload_kg"].values,
+                               ds["speed_m_s"].values)
+
     def _squared_distances(self, ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray, list[str]]:
         """Squared distances ``r²`` to the single rules and healthy, ``r_ab²`` to the pairs
         (no penalty) and the labels, for the Student-t search of the cross-fitting."""
-        z = self.normalised(ds["features"].values, ds["payload_kg"].values,
-                            ds["speed_m_s"].values)
+        z = self._dataset_z(ds)
         dist, _ = self._pattern(z)
         names, pd, _ = self._pairs(z)
         return dist ** 2, pd ** 2, self.labels + names
@@ -926,19 +928,6 @@ def fuzzy_trainer(train: xr.Dataset, model: Model, inference: str = "pattern",
                                             ("diagonal", "whitened"), shrinkage, nu)
 
 
-def _one_standard_error(loss: dict, simplest_first: Sequence) -> tuple[Any, float]:
-    """The first key of ``simplest_first`` whose mean per-case loss exceeds the smallest
-    mean by at most the standard error of the paired difference (the one-standard-error
-    rule, Hastie, Tibshirani, Friedman, 2nd ed., §7.10), and that standard error."""
-    best = min(loss, key=lambda k: float(np.mean(loss[k])))
-    for k in simplest_first:
-        gain = np.asarray(loss[k]) - np.asarray(loss[best])
-        se = float(np.std(gain, ddof=1) / np.sqrt(gain.size)) if gain.size > 1 else 0.0
-        if gain.mean() <= se:
-            return k, se
-    return best, 0.0
-
-
 def choose_tail(loss_at, grid: Sequence[float] = TAIL_GRID) -> tuple[float, dict[str, float]]:
     """``ν`` of the Student-t rule likelihood from per-case out-of-fold log-losses.
 
@@ -955,10 +944,12 @@ def choose_tail(loss_at, grid: Sequence[float] = TAIL_GRID) -> tuple[float, dict
     (nu, mean log-loss by ν)
         The largest ``ν`` (∞ first: the Gaussian rule is the simpler one, no parameter)
         whose mean log-loss is within one standard error of the paired difference from the
-        smallest (:func:`_one_standard_error`)."""
+        smallest (:func:`railrig.diagnosis.protocol.one_standard_error`)."""
+    from .protocol import one_standard_error
+
     by_nu = {np.inf: np.asarray(loss_at(np.inf), float)}
     by_nu.update({float(v): np.asarray(loss_at(float(v)), float) for v in grid})
-    nu, _ = _one_standard_error(by_nu, sorted(by_nu, reverse=True))
+    nu, _ = one_standard_error(by_nu, sorted(by_nu, reverse=True))
     return float(nu), {("inf" if np.isinf(v) else f"{v:g}"): float(lv.mean())
                        for v, lv in by_nu.items()}
 
@@ -977,6 +968,7 @@ def _trainer_chosen_by_cross_fitting(train: xr.Dataset, model: Model, inference:
         calibrated_log_confidence,
         condition_folds,
         fit_temperature_offset,
+        one_standard_error,
     )
 
     def key(t: xr.Dataset) -> str:
@@ -1025,7 +1017,7 @@ def _trainer_chosen_by_cross_fitting(train: xr.Dataset, model: Model, inference:
     loss = {m: out_of_fold_loss(m, nu0) for m in metrics}
     if len(metrics) == 2:
         # whitened only where better than diagonal by more than the paired standard error
-        chosen, _ = _one_standard_error(loss, metrics)
+        chosen, _ = one_standard_error(loss, metrics)
         gain = loss[metrics[0]] - loss[metrics[1]]
         se = float(np.std(gain, ddof=1) / np.sqrt(gain.size))
     else:

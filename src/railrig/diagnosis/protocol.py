@@ -73,7 +73,8 @@ __all__ = ["calibrate", "fit_temperature", "fit_temperature_offset",
            "score_novel", "HeldOutScore", "NovelScore", "run_protocol", "ProtocolResult",
            "plot_reliability", "DISTINGUISH_SIGMAS", "pair_distinguishability",
            "fit_top_label", "top_label_map", "top_label_design", "top_label_log_odds",
-           "choose_top_label", "TOP_LABEL_PRIOR"]
+           "choose_top_label", "TOP_LABEL_PRIOR", "one_standard_error",
+           "paired_standard_error"]
 
 DISTINGUISH_SIGMAS = 3.0  # pattern distance (in σ) below which two faults look alike
 
@@ -337,6 +338,26 @@ def top_label_map(log_confidence: np.ndarray, covariate: np.ndarray, weights: np
     return np.where(finite[:, None], out, Q)
 
 
+def paired_standard_error(a: np.ndarray, b: np.ndarray) -> float:
+    """Standard error of the mean of the paired difference ``a − b`` of per-case losses
+    (0 for a single case)."""
+    gain = np.asarray(a, float) - np.asarray(b, float)
+    return float(np.std(gain, ddof=1) / math.sqrt(gain.size)) if gain.size > 1 else 0.0
+
+
+def one_standard_error(loss: Mapping[Any, np.ndarray], simplest_first: Sequence
+                       ) -> tuple[Any, float]:
+    """The first key of ``simplest_first`` whose mean per-case loss exceeds the smallest
+    mean by at most the standard error of the paired difference (the one-standard-error
+    rule, Hastie, Tibshirani, Friedman, 2nd ed., §7.10), and that standard error."""
+    best = min(loss, key=lambda k: float(np.mean(loss[k])))
+    for k in simplest_first:
+        se = paired_standard_error(loss[k], loss[best])
+        if np.mean(np.asarray(loss[k]) - np.asarray(loss[best])) <= se:
+            return k, se
+    return best, 0.0
+
+
 def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
                      covariate: np.ndarray, folds: Sequence[np.ndarray],
                      offset_column: int | None, mapped: np.ndarray | None = None
@@ -409,7 +430,7 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
             loss[held] = np.where(tp == cols[held], np.logaddexp(0.0, -lo),
                                   np.logaddexp(0.0, lo))
     gain = loss_global - loss_top
-    se = float(np.std(gain, ddof=1) / math.sqrt(gain.size)) if gain.size > 1 else 0.0
+    se = paired_standard_error(loss_global, loss_top)
     losses = {"global": float(loss_global.mean()), "top_label": float(loss_top.mean()),
               "standard_error": se}
     if not gain.mean() > se:
