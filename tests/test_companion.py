@@ -204,6 +204,64 @@ def test_fallback_to_geev_with_both_sets_where_not_companion():
 
 
 @pytest.mark.parametrize("which", ["coach", "power-car", "freight-wagon", "rfe-beam",
+                                   "coach-hydraulic-stand"])
+def test_companion_checks_over_non_zeros_decide_as_the_dense_ones(which, monkeypatch):
+    """The checks of the companion form over the non-zeros of a CSR copy of A (the usual
+    path) decide as the dense checks and give the same M and C, entry for entry (the same
+    symmetric parts), on accepted models, on a state matrix edited after assembly and on one
+    that is not a companion form."""
+    import railrig.equations.companion as cp
+    from railrig.equations.sparsity import sparse_copy
+
+    sys_ = railrig.state_space(railrig.load_model(which))
+    systems = [sys_]
+    if sys_.mechanics is not None and len(sys_.mechanics.position_states) * 2 == sys_.n_states:
+        A = sys_.A.copy()
+        n = A.shape[0] // 2
+        i, j = np.unravel_index(np.argmax(np.abs(A[n:, :n])), (n, n))
+        A[n + i, j] *= 1.0 + 1e-6            # far above the rounding of the Cholesky solves
+        systems.append(StateSpace(A, sys_.B, sys_.C, sys_.D, sys_.states, sys_.inputs,
+                                  sys_.outputs, sys_.D1, sys_.input_units,
+                                  sys_.output_units, sys_.mechanics, sys_.name, sys_.meta))
+        A = sys_.A.copy()
+        A[0, n] = 1.0 + 2.0 ** -40           # the identity block not exactly I
+        systems.append(StateSpace(A, sys_.B, sys_.C, sys_.D, sys_.states, sys_.inputs,
+                                  sys_.outputs, sys_.D1, sys_.input_units,
+                                  sys_.output_units, sys_.mechanics, sys_.name, sys_.meta))
+    for system in systems:
+        assert sparse_copy(system.A) is not None      # the sparse path is the one tested
+        over_non_zeros = companion_form(system)
+        with monkeypatch.context() as m:
+            m.setattr(cp, "sparse_copy", lambda A, density=None: None)
+            dense = companion_form(system)
+        assert (over_non_zeros is None) == (dense is None)
+        if dense is not None:
+            for a, b in ((over_non_zeros.mass, dense.mass),
+                         (over_non_zeros.damping, dense.damping)):
+                assert np.array_equal(a.toarray(), b.toarray())
+    assert (companion_form(systems[0]) is None) == (which == "coach-hydraulic-stand")
+    if len(systems) > 1:
+        assert companion_form(systems[1]) is None and companion_form(systems[2]) is None
+
+
+def test_sparse_copy_of_dense_and_sparse_matrices():
+    """A CSR copy with sorted indices and no stored zeros, equal to the matrix, from a dense
+    array (C- or Fortran-ordered) or a scipy.sparse matrix; ``None`` above the density."""
+    import scipy.sparse as sp
+
+    from railrig.equations.sparsity import sparse_copy
+
+    rng = np.random.default_rng(7)
+    A = rng.standard_normal((40, 30)) * (rng.random((40, 30)) < 0.1)
+    for source in (A, np.asfortranarray(A), sp.coo_matrix(A)):
+        S = sparse_copy(source)
+        assert S.has_sorted_indices and np.all(S.data != 0)
+        assert np.array_equal(S.toarray(), A) and S.nnz == np.count_nonzero(A)
+    assert sparse_copy(np.ones((3, 3))) is None
+    assert sparse_copy(np.ones((3, 3)), density=1.0).nnz == 9
+
+
+@pytest.mark.parametrize("which", ["coach", "power-car", "freight-wagon", "rfe-beam",
                                    "bogie-on-track", "coach-on-roller-rig"])
 def test_modal_analysis_with_derived_left_vectors(which):
     """modal_analysis now derives the left vectors: the zero eigenvalues, the mode frequencies

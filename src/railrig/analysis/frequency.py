@@ -73,6 +73,7 @@ from ..equations.companion import (
     eig_packed,
     expand_packed,
 )
+from ..equations.sparsity import sparse_copy
 from ..equations.statespace import StateSpace, as_system
 from ..errors import AnalysisError, InputError, check_labels
 from ..model import Model
@@ -583,10 +584,13 @@ class ModalForm:
     eigenvectors only; the left ones follow from them (see :func:`modal_form`)."""
 
     def __init__(self, sys_: StateSpace, limit: float = EIGEN_CONDITION_LIMIT,
-                 max_block: int = 12, companion: CompanionForm | None = None):
+                 max_block: int = 12, companion: CompanionForm | None = None,
+                 sparse_a=None):
         self.ok = False
         A = sys_.A
         self.A, self.B, self.C = A, sys_.B, sys_.C
+        if sparse_a is not None:
+            self._A_op = sparse_a     # the CSR copy of A the caller made (_state_matrix)
         self.q = 0
         # One eigendecomposition with left and right vectors (LAPACK geev): the rows of V⁻¹
         # are the left vectors scaled by 1/(uₖᴴ vₖ), and the eigenvalue condition numbers are
@@ -891,14 +895,11 @@ class ModalForm:
 
     def _state_matrix(self):
         """``A`` for products with vectors: scipy.sparse CSR when at most a quarter of its
-        entries are non-zero (mechanical state matrices: 3–10 % on the benchmark families)."""
+        entries are non-zero (mechanical state matrices: 0.5–6 % on the benchmark families;
+        :func:`railrig.equations.sparsity.sparse_copy`)."""
         if not hasattr(self, "_A_op"):
-            A = self.A
-            if np.count_nonzero(A) <= 0.25 * A.size:
-                import scipy.sparse as sp
-
-                A = sp.csr_matrix(A)
-            self._A_op = A
+            S = sparse_copy(self.A)
+            self._A_op = self.A if S is None else S
         return self._A_op
 
     def evaluate_refined(self, s: np.ndarray, W: np.ndarray | None = None) -> np.ndarray:
@@ -1328,10 +1329,9 @@ class Structure:
 
 def structure(A) -> Structure:
     """The :class:`Structure` of a dense or scipy.sparse square matrix."""
-    import scipy.sparse as sp
     from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-    A = sp.csr_matrix(A)
+    A = sparse_copy(A, density=1.0)
     n = A.shape[0]
     pattern = (abs(A) + abs(A).T).tocsr()
     perm = reverse_cuthill_mckee(pattern, symmetric_mode=True)
@@ -1360,7 +1360,8 @@ class RouteChoice:
 
 
 def route_costs(sys_: StateSpace, n_frequencies: int, *,
-                trial: bool = True, s: np.ndarray | None = None) -> RouteChoice:
+                trial: bool = True, s: np.ndarray | None = None,
+                sparse_a=None) -> RouteChoice:
     """Estimate the cost of each route for ``n_frequencies`` frequencies and pick the cheapest.
 
     Model (operations at GEMM speed, divided by :func:`gemm_rate`; n states, p outputs, m
@@ -1387,7 +1388,10 @@ def route_costs(sys_: StateSpace, n_frequencies: int, *,
 
     Accuracy conditions are checked when a route runs: the modal route falls back to the
     Schur route when its eigenvectors cannot be split into a well-conditioned diagonal part
-    (the fallback costs one more O(n³) decomposition, never a dense solve per frequency)."""
+    (the fallback costs one more O(n³) decomposition, never a dense solve per frequency).
+
+    ``sparse_a`` is a CSR copy of ``sys_.A`` when the caller has one
+    (:func:`railrig.equations.sparsity.sparse_copy`), for the reordering and the trials."""
     n = sys_.n_states
     p, m = sys_.C.shape[0], sys_.B.shape[1]
     F = max(int(n_frequencies), 1)
@@ -1418,7 +1422,8 @@ def route_costs(sys_: StateSpace, n_frequencies: int, *,
         if not np.isfinite(lower["banded"]):
             notes.append(f"half-bandwidth > {BAND_MAX}")
     elif n >= 16:
-        st = structure(sys_.A)
+        S = sparse_copy(sys_.A, density=1.0) if sparse_a is None else sparse_a
+        st = structure(S)
         kl, ku = st.lower, st.upper
         if max(kl, ku) <= BAND_MAX:
             est["banded"] = F * (BAND_STEP_FLOPS * n * (2 * kl + ku + 1) * (kl + 1 + k) / rate
@@ -1429,8 +1434,8 @@ def route_costs(sys_: StateSpace, n_frequencies: int, *,
         if trial and F > TRIAL_FREQUENCIES:
             s_trial = _trial_frequencies(sys_, s)
             timed = []
-            for key, run in (("banded", lambda: _banded_step(sys_, st)),
-                             ("sparse", lambda: _superlu_step(sys_))):
+            for key, run in (("banded", lambda: _banded_step(sys_, st, S)),
+                             ("sparse", lambda: _superlu_step(sys_, S))):
                 if np.isfinite(est[key]) and est[key] < 3.0 * best_dense:
                     est[key] = time_per_frequency(run, s_trial, F, 3.0 * best_dense)
                     timed.append(key)
@@ -1551,14 +1556,14 @@ def time_per_frequency(setup, s: np.ndarray, n_frequencies: int,
 BAND_MAX = 64  #: banded LAPACK route when the reordered A has at most this half-bandwidth
 
 
-def _h_banded(sys_: StateSpace, s: np.ndarray,
-              st: Structure | None = None) -> np.ndarray | None:
+def _h_banded(sys_: StateSpace, s: np.ndarray, st: Structure | None = None,
+              sparse_a=None) -> np.ndarray | None:
     """(F, p, m) by a banded LU (LAPACK gbsv) of ``sI − A`` per frequency after one reverse
     Cuthill–McKee reordering of A; ``None`` when the reordered bandwidth exceeds ``BAND_MAX``.
 
     Mechanical chains and stands give state matrices of small bandwidth once the position and
     velocity of each DOF are numbered together; the cost per frequency is then O(n·b²)."""
-    step = _banded_step(sys_, st)
+    step = _banded_step(sys_, st, sparse_a)
     if step is None:
         return None
     out = np.empty((len(s), len(sys_.outputs), len(sys_.inputs)), dtype=complex)
@@ -1567,16 +1572,15 @@ def _h_banded(sys_: StateSpace, s: np.ndarray,
     return out
 
 
-def _banded_step(sys_: StateSpace, st: Structure | None = None):
+def _banded_step(sys_: StateSpace, st: Structure | None = None, sparse_a=None):
     """The per-frequency step of :func:`_h_banded`, ``s ↦ H(s)`` (p, m), after the one-off
-    reordering and band storage; ``None`` when the half-bandwidth exceeds ``BAND_MAX``."""
-    import scipy.sparse as sp
-
-    st = structure(sys_.A) if st is None else st
+    reordering and band storage; ``None`` when the half-bandwidth exceeds ``BAND_MAX``.
+    ``sparse_a``: a CSR copy of ``sys_.A`` when the caller has one."""
+    A = sparse_copy(sys_.A, density=1.0) if sparse_a is None else sparse_a
+    st = structure(A) if st is None else st
     if max(st.lower, st.upper) > BAND_MAX:
         return None
     perm = st.perm
-    A = sp.csr_matrix(sys_.A)
     Ap = A[perm][:, perm].tocoo()
     lower = int(np.max(Ap.row - Ap.col, initial=0))
     upper = int(np.max(Ap.col - Ap.row, initial=0))
@@ -1609,22 +1613,23 @@ def _banded_step(sys_: StateSpace, st: Structure | None = None):
     return step
 
 
-def _h_superlu(sys_: StateSpace, s: np.ndarray) -> np.ndarray:
+def _h_superlu(sys_: StateSpace, s: np.ndarray, sparse_a=None) -> np.ndarray:
     """(F, p, m): one sparse LU (SuperLU, partial pivoting) of ``sI − A`` per frequency,
     solved for the fewer of B's columns or C's rows (transposed solve)."""
-    step = _superlu_step(sys_)
+    step = _superlu_step(sys_, sparse_a)
     out = np.empty((len(s), len(sys_.outputs), len(sys_.inputs)), dtype=complex)
     for k, sk in enumerate(s):
         out[k] = step(sk)
     return out
 
 
-def _superlu_step(sys_: StateSpace):
-    """The per-frequency step of :func:`_h_superlu`, ``s ↦ H(s)`` (p, m)."""
+def _superlu_step(sys_: StateSpace, sparse_a=None):
+    """The per-frequency step of :func:`_h_superlu`, ``s ↦ H(s)`` (p, m); ``sparse_a``: a CSR
+    copy of ``sys_.A`` when the caller has one."""
     import scipy.sparse as sp
     import scipy.sparse.linalg as spl
 
-    A = sp.csc_matrix(sys_.A)
+    A = (sparse_copy(sys_.A, density=1.0) if sparse_a is None else sparse_a).tocsc()
     n = A.shape[0]
     eye = sp.identity(n, format="csc", dtype=complex)
     p, m = sys_.C.shape[0], sys_.B.shape[1]
@@ -1694,27 +1699,38 @@ def _h_direct(sys_: StateSpace, s: np.ndarray) -> np.ndarray:
 DERIVE_LEFT_VECTORS = True
 
 
-def modal_form(sys_: StateSpace, derive_left: bool | None = None
+def modal_form(sys_: StateSpace, derive_left: bool | None = None, sparse_a=None
                ) -> tuple[ModalForm, StateSpace]:
     """The :class:`ModalForm` of the balanced ``sys_`` (gebal's scale, see
     :mod:`railrig.analysis.numerics`), and that balanced system.  With ``derive_left``
     (default ``DERIVE_LEFT_VECTORS``) and ``sys_.A`` the plain companion form of the model's
     symmetric M, C, K (:func:`railrig.equations.companion.companion_form`), geev computes the
     right eigenvectors only and the left ones are derived from them; otherwise geev computes
-    both sets."""
+    both sets.  ``sparse_a``: a CSR copy of ``sys_.A`` when the caller has one
+    (:func:`railrig.equations.sparsity.sparse_copy`; made here otherwise), for the checks of
+    the companion form and the products with A."""
     if not np.all(np.isfinite(sys_.A)):
         raise AnalysisError(f"system '{sys_.name}': A has non-finite entries")
     scale = _balancing_scale(sys_.A)
     bal = _balanced(sys_, scale)
+    S = sparse_copy(sys_.A) if sparse_a is None else sparse_a
     derive = DERIVE_LEFT_VECTORS if derive_left is None else derive_left
-    companion = companion_form(sys_) if derive else None
+    companion = companion_form(sys_, S) if derive else None
     if companion is not None:
         companion = companion.with_scale(scale)
-    return ModalForm(bal, companion=companion), bal
+    Sb = None
+    if S is not None:
+        # S⁻¹ A S over the non-zeros, the same products as the dense balancing (exact:
+        # powers of two)
+        rows = np.repeat(np.arange(S.shape[0]), np.diff(S.indptr))
+        Sb = S.copy()
+        Sb.data = S.data * (1.0 / scale)[rows] * scale[S.indices]
+    return ModalForm(bal, companion=companion, sparse_a=Sb), bal
 
 
-def _modal_or_schur(sys_: StateSpace, s: np.ndarray, info: dict) -> tuple[np.ndarray, str]:
-    form, bal = modal_form(sys_)
+def _modal_or_schur(sys_: StateSpace, s: np.ndarray, info: dict,
+                    sparse_a=None) -> tuple[np.ndarray, str]:
+    form, bal = modal_form(sys_, sparse_a=sparse_a)
     if form.ok:
         h, refined = form.evaluate_auto(s)
         if refined:
@@ -1739,18 +1755,21 @@ def _evaluate(sys_: StateSpace, s: np.ndarray, method: str) -> tuple[np.ndarray,
         used = "direct"
         info["route_reason"] = "no states or no channels: H = D + s D1"
     elif method == "auto":
-        choice = route_costs(sys_, len(s), s=s)
+        # one CSR copy of A for the route choice, the companion-form check and the products
+        # with A (each made its own: 4–5 ms apiece at 1 000 states, measured)
+        S = sparse_copy(sys_.A)
+        choice = route_costs(sys_, len(s), s=s, sparse_a=S)
         info["route_reason"] = choice.reason
         info["route_estimates"] = choice.describe()
         if choice.method in ("modal", "schur"):
             if choice.method == "modal":
-                h, used = _modal_or_schur(sys_, s, info)
+                h, used = _modal_or_schur(sys_, s, info, S)
             else:
                 h, used = _h_schur(_balanced(sys_), s), "schur"
         elif choice.method == "banded":
-            h, used = _h_banded(sys_, s), "banded"
+            h, used = _h_banded(sys_, s, sparse_a=S), "banded"
         else:
-            h, used = _h_superlu(sys_, s), "sparse"
+            h, used = _h_superlu(sys_, s, S), "sparse"
     elif method == "modal":
         form, bal = modal_form(sys_)
         h, used = _h_modal(bal, s, form), "modal"
