@@ -400,7 +400,8 @@ def test_cli_train_prints_the_spread_over_splits(dataset, tmp_path, capsys):
     D.save_dataset(dataset, tmp_path / "d.nc")
     assert main(["train", str(tmp_path / "d.nc"), "--diagnoser", "neural", "--repeats", "2"]) == 0
     out = capsys.readouterr().out
-    assert "test, over 2 splits by operating condition (seeds 0..1; mean ± std):" in out
+    assert ("test, over 2 splits by operating condition (seeds 0..1; mean ± std; trained "
+            "uncalibrated, as with --folds 0):") in out
     line = [ln for ln in out.splitlines() if "(2 splits, 22 test cases each)" in ln]
     assert len(line) == 1 and line[0].strip().startswith("neural   accuracy ")
     assert main(["train", str(tmp_path / "d.nc"), "--diagnoser", "neural", "--repeats",

@@ -111,7 +111,8 @@ def register(sub) -> None:
     p.add_argument("--split", default="0.6,0.2,0.2", help="train,validation,test fractions")
     p.add_argument("--repeats", type=int, default=5, metavar="N",
                    help="also train and test on N splits (seeds SEED..SEED+N-1) and print the "
-                   "mean ± std of the test scores (default 5; 0 or 1: only the one split)")
+                   "mean ± std of the test scores, each split trained uncalibrated as with "
+                   "--folds 0 (default 5; 0 or 1: only the one split)")
     add_result_file_argument(p, "save", "save the diagnoser (neural: .pkl, fuzzy: .json; with "
                              "'both', FILE gets .neural.pkl / .fuzzy.json)", legacy="--save")
     _add_neural_output_argument(p)
@@ -528,8 +529,12 @@ def cmd_train(args) -> int:
             from ..diagnosis import compare_over_splits
 
             seeds = range(args.seed, args.seed + args.repeats)
+            # each split is trained as with --folds 0: a cross-fitted calibration per split
+            # would cost (K + 1) trainings each; the location scores below change only where
+            # the healthy offset of the calibration would move a case
             print(f"test, over {args.repeats} splits by operating condition (seeds "
-                  f"{args.seed}..{args.seed + args.repeats - 1}; mean ± std):")
+                  f"{args.seed}..{args.seed + args.repeats - 1}; mean ± std; trained "
+                  "uncalibrated, as with --folds 0):")
             for spread in compare_over_splits(ds, trainers, seeds, fractions):
                 print("  " + spread.summary())
     if args.plot:
