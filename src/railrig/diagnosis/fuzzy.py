@@ -738,7 +738,7 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         return dist ** 2, pd ** 2, self.labels + names
 
     def _rank_pattern(self, z: np.ndarray) -> list[Diagnosis]:
-        from .protocol import calibrated_log_confidence, top_label_map
+        from .protocol import apply_top_label, calibrated_log_confidence
 
         logits, sev, labels = self._pattern_logits(z)
         offset = np.zeros(logits.shape[1])
@@ -747,9 +747,8 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         orders = np.argsort(-Q, axis=1, kind="stable")  # the top-label map keeps it
         if self.top_label is not None:  # answers naming one element or none
             mapped = np.arange(Q.shape[1]) <= len(self.rules)
-            Q = top_label_map(Q, self._severity_covariate(logits, sev),
-                              np.asarray(self.top_label["weights"], float),
-                              float(self.top_label["cap"]), mapped)
+            Q = apply_top_label(Q, self._severity_covariate(logits, sev), self.top_label,
+                                mapped, len(self.rules))
         conf = np.exp(Q)
         return [Diagnosis(tuple(Suspect(labels[i], float(c[i]), float(sv[i])) for i in order),
                           self.kind) for c, sv, order in zip(conf, sev, orders, strict=True)]
@@ -858,21 +857,32 @@ class FuzzyDiagnoser(RecordingDiagnoser):
 
 def _top_label_from(value: Any) -> dict[str, Any] | None:
     """The ``top_label`` field of a diagnoser file, checked: null, or ``weights`` (four
-    finite numbers) and ``cap`` (a number in (0, 1))."""
+    finite numbers) and ``cap`` (a number in (0, 1)), and optionally ``healthy`` (the map of
+    the answers naming healthy: ``weights``, two finite numbers, and ``cap``)."""
     if value is None:
         return None
     expected = ("diagnoser file: 'top_label' must be null or {\"weights\": four finite "
-                "numbers, \"cap\": a number in (0, 1)}")
-    if not isinstance(value, dict) or set(value) != {"weights", "cap"}:
-        raise InputError(f"{expected}, got {value!r}")
-    try:
-        w = [float(v) for v in value["weights"]]
-        cap = float(value["cap"])
-    except (TypeError, ValueError) as err:
-        raise InputError(f"{expected}, got {value!r}") from err
-    if len(w) != 4 or not np.all(np.isfinite(w)) or not 0.0 < cap < 1.0:
-        raise InputError(f"{expected}, got {value!r}")
-    return {"weights": w, "cap": cap}
+                "numbers, \"cap\": a number in (0, 1)[, \"healthy\": {\"weights\": two "
+                "finite numbers, \"cap\": a number in (0, 1)}]}")
+
+    def checked(part: Any, keys: set[str], n_weights: int) -> dict[str, Any]:
+        if not isinstance(part, dict) or set(part) - {"healthy"} != keys:
+            raise InputError(f"{expected}, got {value!r}")
+        try:
+            w = [float(v) for v in part["weights"]]
+            cap = float(part["cap"])
+        except (TypeError, ValueError) as err:
+            raise InputError(f"{expected}, got {value!r}") from err
+        if len(w) != n_weights or not np.all(np.isfinite(w)) or not 0.0 < cap < 1.0:
+            raise InputError(f"{expected}, got {value!r}")
+        return {"weights": w, "cap": cap}
+
+    out = checked(value, {"weights", "cap"}, 4)
+    if "healthy" in value:
+        if not isinstance(value["healthy"], dict) or "healthy" in value["healthy"]:
+            raise InputError(f"{expected}, got {value!r}")
+        out["healthy"] = checked(value["healthy"], {"weights", "cap"}, 2)
+    return out
 
 
 def fuzzy_trainer(train: xr.Dataset, model: Model, inference: str = "pattern",

@@ -74,7 +74,7 @@ __all__ = ["calibrate", "fit_temperature", "fit_temperature_offset",
            "plot_reliability", "DISTINGUISH_SIGMAS", "pair_distinguishability",
            "fit_top_label", "top_label_map", "top_label_design", "top_label_log_odds",
            "choose_top_label", "TOP_LABEL_PRIOR", "one_standard_error",
-           "paired_standard_error"]
+           "paired_standard_error", "fit_top_label_maps", "apply_top_label"]
 
 DISTINGUISH_SIGMAS = 3.0  # pattern distance (in σ) below which two faults look alike
 
@@ -358,22 +358,92 @@ def one_standard_error(loss: Mapping[Any, np.ndarray], simplest_first: Sequence
     return best, 0.0
 
 
+def fit_top_label_maps(log_confidence: np.ndarray, truth_column: np.ndarray,
+                       covariate: np.ndarray, rows: np.ndarray, mapped: np.ndarray,
+                       healthy_column: int | None = None) -> dict[str, Any] | None:
+    """The top-label map(s) fitted on the cases ``rows`` of calibrated log confidences.
+
+    Without ``healthy_column``: one map (:func:`fit_top_label`) of every case whose top answer
+    is a ``mapped`` class, ``{"weights": w, "cap": (n + 1)/(n + 2)}`` for its ``n`` cases.
+    With it: that map of the answers naming another mapped class, and a second one,
+    ``c' = σ(v₀ + v₁ ℓ)`` without the covariate, of the answers naming the class
+    ``healthy_column`` (under ``"healthy"``: ``{"weights": [v₀, v₁], "cap": …}``, Laplace's
+    cap for its own number of cases).  Top-label calibration is conditional on the answer
+    given (C. Gupta, A. Ramdas, ICLR 2022, their definition of top-label calibration,
+    ``P(Y = ĉ | ĉ, c)``); the healthy answer is the one class whose covariate says nothing
+    of it (the fuzzy diagnoser's ``t`` is a severity on a *fault* curve, at its mildest end
+    for nearly every case called healthy).  None: no case to fit a map on.
+    """
+    Q = np.asarray(log_confidence, float)
+    cols = np.asarray(truth_column, int)
+    t = np.asarray(covariate, float)
+    rows = np.asarray(rows, int)
+    fits = np.asarray(mapped, bool).copy()
+    if healthy_column is not None:
+        fits[healthy_column] = False
+    top, ell, _ = top_label_log_odds(Q)
+    right = top == cols
+    use = rows[fits[top[rows]]]
+    if use.size == 0:
+        return None
+    # (all right: the prior keeps the weights finite, the cap the map)
+    w = fit_top_label(ell[use], t[use], right[use])
+    out: dict[str, Any] = {"weights": [float(v) for v in w],
+                           "cap": (use.size + 1.0) / (use.size + 2.0)}
+    if healthy_column is not None:
+        said = rows[top[rows] == healthy_column]
+        if said.size == 0:
+            return None
+        v = fit_top_label(ell[said], np.zeros(said.size), right[said])
+        out["healthy"] = {"weights": [float(v[0]), float(v[1])],
+                          "cap": (said.size + 1.0) / (said.size + 2.0)}
+    return out
+
+
+def apply_top_label(log_confidence: np.ndarray, covariate: np.ndarray,
+                    top_label: Mapping[str, Any], mapped: np.ndarray,
+                    healthy_column: int | None = None) -> np.ndarray:
+    """The map(s) of :func:`fit_top_label_maps` applied with :func:`top_label_map`: the
+    answers naming a ``mapped`` class by ``weights`` and ``cap`` and, where ``top_label`` has
+    a ``"healthy"`` map, the answers naming ``healthy_column`` by that one instead (with
+    ``t = 0``, the weights of ``t`` zero).  The order of the suspects is kept."""
+    fits = np.asarray(mapped, bool).copy()
+    healthy = top_label.get("healthy")
+    if healthy is not None:
+        if healthy_column is None:
+            raise InputError("a top-label map of the healthy answers needs the healthy column")
+        fits[healthy_column] = False
+    out = top_label_map(log_confidence, covariate, np.asarray(top_label["weights"], float),
+                        float(top_label["cap"]), fits)
+    if healthy is not None:
+        only = np.zeros(fits.size, bool)
+        only[healthy_column] = True
+        v = np.asarray(healthy["weights"], float)
+        out = top_label_map(out, np.zeros(out.shape[0]), np.array([v[0], v[1], 0.0, 0.0]),
+                            float(healthy["cap"]), only)
+    return out
+
+
 def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
                      covariate: np.ndarray, folds: Sequence[np.ndarray],
                      offset_column: int | None, mapped: np.ndarray | None = None
                      ) -> tuple[dict[str, Any] | None, dict[str, float]]:
-    """Whether to recalibrate the top label, from the out-of-fold predictions alone.
+    """Whether to recalibrate the top label, and how, from the out-of-fold predictions alone.
 
-    For each fold, the temperature (and offset, :func:`fit_temperature_offset`) and the
-    top-label weights (:func:`fit_top_label`) are fitted on the other folds' out-of-fold
-    predictions and score the fold's cases (binary log-loss of "top answer right"): the
-    map is kept only where its mean held-fold log-loss is lower than that of the global
-    calibration alone by more than the standard error of the paired difference (the
-    one-standard-error rule, Hastie, Tibshirani, Friedman, 2nd ed., §7.10).  Kept, it is
-    fitted on all cases at the calibration fitted on all of them.  Only the cases whose top
-    answer is a ``mapped`` class are fitted and mapped (for the fuzzy diagnoser the single
-    faults and healthy: its covariate, a severity on the best single-fault curve, says
-    nothing of an answer naming a pair); the cap is Laplace's for their number.
+    Three candidates, simplest first: the global calibration alone; one top-label map of
+    every answer of a mapped class (``pooled``); and, where ``offset_column`` (the fuzzy
+    diagnoser's healthy class) is mapped, one map of the fault answers and one of the
+    healthy answers (``split``, :func:`fit_top_label_maps`).  For each fold, the
+    temperature (and offset, :func:`fit_temperature_offset`) and the map(s) are fitted on
+    the other folds' out-of-fold predictions and score the fold's cases (binary log-loss of
+    "top answer right"); the simplest candidate whose mean held-fold log-loss exceeds the
+    smallest by at most the standard error of the paired difference is taken (the
+    one-standard-error rule, Hastie, Tibshirani, Friedman, 2nd ed., §7.10;
+    :func:`one_standard_error`), then fitted on all cases at the calibration fitted on all
+    of them.  Only the cases whose top answer is a ``mapped`` class are fitted and mapped
+    (for the fuzzy diagnoser the single faults and healthy: its covariate, a severity on
+    the best single-fault curve, says nothing of an answer naming a pair); each cap is
+    Laplace's for the number of cases of its map.
 
     Parameters
     ----------
@@ -393,9 +463,11 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
     Returns
     -------
     (top_label or None, held-fold log-losses)
-        ``top_label``: ``{"weights": w, "cap": (n + 1)/(n + 2)}`` for :func:`top_label_map`
-        (``n`` fitted cases); the log-losses: ``global``, ``top_label`` (mean binary
-        log-losses over all cases) and ``standard_error``.
+        ``top_label`` for :func:`apply_top_label` (:func:`fit_top_label_maps`); the
+        log-losses (mean binary log-losses over all cases): ``global``, ``top_label`` (the
+        pooled map), ``standard_error`` (of the paired difference global − pooled) and,
+        where the split candidate exists, ``split`` and ``split_standard_error`` (of the
+        paired difference pooled − split).
     """
     L = np.asarray(log_confidence, float)
     cols = np.asarray(truth_column, int)
@@ -410,36 +482,40 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
         off[offset_column] = b
         return calibrated_log_confidence(L, T, off)
 
+    def binary_loss(Qx: np.ndarray, truth: np.ndarray) -> np.ndarray:
+        tp, lo, _ = top_label_log_odds(Qx)
+        # -ln c for a right top answer, -ln(1 - c) for a wrong one, from the log-odds
+        return np.where(tp == truth, np.logaddexp(0.0, -lo), np.logaddexp(0.0, lo))
+
+    kinds = {"pooled": None}
+    if offset_column is not None and fits[offset_column]:
+        kinds["split"] = offset_column
     everyone = np.arange(L.shape[0])
-    loss_global = np.zeros(L.shape[0])
-    loss_top = np.zeros(L.shape[0])
+    loss = {k: np.zeros(L.shape[0]) for k in ("global", *kinds)}
     for held in folds:
         rest = np.setdiff1d(everyone, held)
         Q = calibrated(rest)
-        top, ell, _ = top_label_log_odds(Q)
-        right = top == cols
-        use = rest[fits[top[rest]]]
-        if use.size == 0:
-            return None, {}  # no answer of a mapped class to fit on
-        # (all right on these folds: the prior keeps the weights finite, the cap the map)
-        w = fit_top_label(ell[use], t[use], right[use])
-        Qm = top_label_map(Q[held], t[held], w, (use.size + 1.0) / (use.size + 2.0), fits)
-        for Qx, loss in ((Q[held], loss_global), (Qm, loss_top)):
-            tp, lo, _ = top_label_log_odds(Qx)
-            # -ln c for a right top answer, -ln(1 - c) for a wrong one, from the log-odds
-            loss[held] = np.where(tp == cols[held], np.logaddexp(0.0, -lo),
-                                  np.logaddexp(0.0, lo))
-    gain = loss_global - loss_top
-    se = paired_standard_error(loss_global, loss_top)
-    losses = {"global": float(loss_global.mean()), "top_label": float(loss_top.mean()),
-              "standard_error": se}
-    if not gain.mean() > se:
+        loss["global"][held] = binary_loss(Q[held], cols[held])
+        for kind, column in list(kinds.items()):
+            maps = fit_top_label_maps(Q, cols, t, rest, fits, column)
+            if maps is None:
+                if kind == "pooled":
+                    return None, {}  # no answer of a mapped class to fit on
+                del kinds[kind], loss[kind]  # a fold without a healthy answer: no split
+                continue
+            loss[kind][held] = binary_loss(apply_top_label(Q[held], t[held], maps, fits,
+                                                           column), cols[held])
+    losses = {"global": float(loss["global"].mean()),
+              "top_label": float(loss["pooled"].mean()),
+              "standard_error": paired_standard_error(loss["global"], loss["pooled"])}
+    if "split" in kinds:
+        losses["split"] = float(loss["split"].mean())
+        losses["split_standard_error"] = paired_standard_error(loss["pooled"], loss["split"])
+    chosen, _ = one_standard_error(loss, ["global", *kinds])
+    if chosen == "global":
         return None, losses
-    Q = calibrated(everyone)
-    top, ell, _ = top_label_log_odds(Q)
-    use = everyone[fits[top]]
-    w = fit_top_label(ell[use], t[use], top[use] == cols[use])
-    return {"weights": [float(v) for v in w], "cap": (use.size + 1.0) / (use.size + 2.0)}, losses
+    return fit_top_label_maps(calibrated(everyone), cols, t, everyone, fits,
+                              kinds[chosen]), losses
 
 
 LOG_ZERO = math.log(1e-300)  # log confidence of a class a fold's diagnoser never saw
