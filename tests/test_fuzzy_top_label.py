@@ -202,6 +202,10 @@ def test_the_fit_rejects_bad_input():
         fit_top_label(np.zeros(0), np.zeros(0), np.zeros(0, bool))
     with pytest.raises(InputError, match="prior_scale"):
         fit_top_label(np.zeros(3), np.zeros(3), np.ones(3, bool), prior_scale=0.0)
+    rng = np.random.default_rng(18)
+    L, truth, t, folds = sharpness_cases(300, True, rng)
+    with pytest.raises(InputError, match="prior scales must be > 0"):
+        choose_top_label(L, truth, t, folds, 3, prior_scales=(2.5, -1.0))
 
 
 def test_every_answer_right_still_gives_a_bounded_map():
@@ -213,7 +217,10 @@ def test_every_answer_right_still_gives_a_bounded_map():
     t = rng.uniform(-1.0, 1.0, 900)
     folds = np.array_split(rng.permutation(900), 3)
     w, loss = choose_top_label(L, truth, t, folds, None)
-    assert set(loss) == {"global", "top_label", "standard_error"}
+    # without a healthy column: the global calibration and one map at the default prior
+    assert set(loss) == {"global", "top_label", "standard_error", "prior_scale", "split",
+                         "pooled 2.5"}
+    assert loss["split"] == 0.0 and loss["prior_scale"] == 2.5
     assert all(np.isfinite(v) for v in loss.values())
     Q = log_softmax(L, axis=1)
     _, ell, _ = top_label_log_odds(Q)

@@ -125,8 +125,8 @@ def test_the_split_is_chosen_where_the_healthy_answers_differ_and_not_elsewhere(
     # error 0.003, so ten standard errors from the decision)
     L, truth, t, folds = held_fold_cases(6000, 4.0, rng)
     maps, loss = choose_top_label(L, truth, t, folds, HEALTHY_COLUMN)
-    assert maps is not None and "healthy" in maps
-    assert loss["split"] < loss["top_label"] - loss["split_standard_error"]
+    assert maps is not None and "healthy" in maps and loss["split"] == 1.0
+    assert loss["split 2.5"] < loss["pooled 2.5"] < loss["global"]
     # healthy answers that follow the pooled law (their sharpness the same function of t):
     # the healthy map, without t, does worse than the single map on held folds (six other
     # seeds: -0.012 to -0.017, standard error 0.002)
@@ -136,8 +136,8 @@ def test_the_split_is_chosen_where_the_healthy_answers_differ_and_not_elsewhere(
     truth = np.minimum((P.cumsum(axis=1) < rng.random(6000)[:, None]).sum(axis=1), 3)
     folds = np.array_split(rng.permutation(6000), 3)
     maps, loss = choose_top_label(L, truth, t, folds, HEALTHY_COLUMN)
-    assert maps is not None and "healthy" not in maps
-    assert loss["split"] > loss["top_label"] - loss["split_standard_error"]
+    assert maps is not None and "healthy" not in maps and loss["split"] == 0.0
+    assert loss["split 2.5"] > loss["pooled 2.5"]
 
 
 def test_without_a_mapped_healthy_class_there_is_no_split():
@@ -145,9 +145,9 @@ def test_without_a_mapped_healthy_class_there_is_no_split():
     L, truth, t, folds = held_fold_cases(3000, 4.0, rng)
     mapped = np.array([True, True, True, False])
     maps, loss = choose_top_label(L, truth, t, folds, HEALTHY_COLUMN, mapped)
-    assert "split" not in loss and (maps is None or "healthy" not in maps)
+    assert "split 2.5" not in loss and (maps is None or "healthy" not in maps)
     maps, loss = choose_top_label(L, truth, t, folds, None)
-    assert "split" not in loss and (maps is None or "healthy" not in maps)
+    assert "split 2.5" not in loss and (maps is None or "healthy" not in maps)
 
 
 def test_the_diagnoser_applies_and_saves_the_healthy_map(tmp_path):

@@ -360,7 +360,8 @@ def one_standard_error(loss: Mapping[Any, np.ndarray], simplest_first: Sequence
 
 def fit_top_label_maps(log_confidence: np.ndarray, truth_column: np.ndarray,
                        covariate: np.ndarray, rows: np.ndarray, mapped: np.ndarray,
-                       healthy_column: int | None = None) -> dict[str, Any] | None:
+                       healthy_column: int | None = None, *,
+                       prior_scale: float = TOP_LABEL_PRIOR) -> dict[str, Any] | None:
     """The top-label map(s) fitted on the cases ``rows`` of calibrated log confidences.
 
     Without ``healthy_column``: one map (:func:`fit_top_label`) of every case whose top answer
@@ -368,7 +369,8 @@ def fit_top_label_maps(log_confidence: np.ndarray, truth_column: np.ndarray,
     With it: that map of the answers naming another mapped class, and a second one,
     ``c' = σ(v₀ + v₁ ℓ)`` without the covariate, of the answers naming the class
     ``healthy_column`` (under ``"healthy"``: ``{"weights": [v₀, v₁], "cap": …}``, Laplace's
-    cap for its own number of cases).  Top-label calibration is conditional on the answer
+    cap for its own number of cases).  Both at the prior scale ``prior_scale``
+    (:func:`fit_top_label`).  Top-label calibration is conditional on the answer
     given (C. Gupta, A. Ramdas, ICLR 2022, their definition of top-label calibration,
     ``P(Y = ĉ | ĉ, c)``); the healthy answer is the one class whose covariate says nothing
     of it (the fuzzy diagnoser's ``t`` is a severity on a *fault* curve, at its mildest end
@@ -387,14 +389,15 @@ def fit_top_label_maps(log_confidence: np.ndarray, truth_column: np.ndarray,
     if use.size == 0:
         return None
     # (all right: the prior keeps the weights finite, the cap the map)
-    w = fit_top_label(ell[use], t[use], right[use])
+    w = fit_top_label(ell[use], t[use], right[use], prior_scale=prior_scale)
     out: dict[str, Any] = {"weights": [float(v) for v in w],
                            "cap": (use.size + 1.0) / (use.size + 2.0)}
     if healthy_column is not None:
         said = rows[top[rows] == healthy_column]
         if said.size == 0:
             return None
-        v = fit_top_label(ell[said], np.zeros(said.size), right[said])
+        v = fit_top_label(ell[said], np.zeros(said.size), right[said],
+                          prior_scale=prior_scale)
         out["healthy"] = {"weights": [float(v[0]), float(v[1])],
                           "cap": (said.size + 1.0) / (said.size + 2.0)}
     return out
@@ -426,14 +429,17 @@ def apply_top_label(log_confidence: np.ndarray, covariate: np.ndarray,
 
 def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
                      covariate: np.ndarray, folds: Sequence[np.ndarray],
-                     offset_column: int | None, mapped: np.ndarray | None = None
+                     offset_column: int | None, mapped: np.ndarray | None = None,
+                     prior_scales: Sequence[float] = (TOP_LABEL_PRIOR,)
                      ) -> tuple[dict[str, Any] | None, dict[str, float]]:
     """Whether to recalibrate the top label, and how, from the out-of-fold predictions alone.
 
-    Three candidates, simplest first: the global calibration alone; one top-label map of
-    every answer of a mapped class (``pooled``); and, where ``offset_column`` (the fuzzy
-    diagnoser's healthy class) is mapped, one map of the fault answers and one of the
-    healthy answers (``split``, :func:`fit_top_label_maps`).  For each fold, the
+    The candidates, simplest first: the global calibration alone; one top-label map of
+    every answer of a mapped class (``pooled``, four weights); and, where ``offset_column``
+    (the fuzzy diagnoser's healthy class) is mapped, one map of the fault answers and one of
+    the healthy answers (``split``, six weights, :func:`fit_top_label_maps`); each map at
+    every prior scale of ``prior_scales`` (the strongest prior, the simplest, first within
+    each; by default the one scale :data:`TOP_LABEL_PRIOR`).  For each fold, the
     temperature (and offset, :func:`fit_temperature_offset`) and the map(s) are fitted on
     the other folds' out-of-fold predictions and score the fold's cases (binary log-loss of
     "top answer right"); the simplest candidate whose mean held-fold log-loss exceeds the
@@ -443,7 +449,12 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
     of them.  Only the cases whose top answer is a ``mapped`` class are fitted and mapped
     (for the fuzzy diagnoser the single faults and healthy: its covariate, a severity on
     the best single-fault curve, says nothing of an answer naming a pair); each cap is
-    Laplace's for the number of cases of its map.
+    Laplace's for the number of cases of its map.  (Measured on the coach's out-of-fold
+    predictions, a grid of prior scales from 1 to 100 ends at its weakest: the held-fold
+    log-loss falls as the prior weakens while the weights grow, 3.7 to 58, where the answers
+    are nearly separable, so that the cap and not the prior then bounds the map; on the
+    freight wagon it ends at its strongest. Such a choice is set by the ends of the grid,
+    not by the data: the default is the one scale.)
 
     Parameters
     ----------
@@ -459,15 +470,19 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
         Column of the class with a log-prior offset (the fuzzy diagnoser's healthy class).
     mapped : numpy.ndarray of bool, optional
         Per class, whether top answers of that class are mapped (default all).
+    prior_scales : sequence of float
+        Prior standard deviations of the weights searched (:func:`fit_top_label`),
+        strongest first.
 
     Returns
     -------
     (top_label or None, held-fold log-losses)
         ``top_label`` for :func:`apply_top_label` (:func:`fit_top_label_maps`); the
-        log-losses (mean binary log-losses over all cases): ``global``, ``top_label`` (the
-        pooled map), ``standard_error`` (of the paired difference global − pooled) and,
-        where the split candidate exists, ``split`` and ``split_standard_error`` (of the
-        paired difference pooled − split).
+        record of the choice (mean binary log-losses over all cases): ``global``,
+        ``top_label`` (the candidate map of smallest log-loss), ``standard_error`` (of the
+        paired difference global − that map), ``prior_scale`` and ``split`` (1 or 0) of the
+        map chosen (of the best one when none is kept), and the log-loss of every
+        candidate, ``pooled s`` and ``split s`` for each prior scale ``s``.
     """
     L = np.asarray(log_confidence, float)
     cols = np.asarray(truth_column, int)
@@ -487,35 +502,42 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
         # -ln c for a right top answer, -ln(1 - c) for a wrong one, from the log-odds
         return np.where(tp == truth, np.logaddexp(0.0, -lo), np.logaddexp(0.0, lo))
 
+    scales = [float(v) for v in prior_scales]
+    if not scales or not all(v > 0 for v in scales):
+        raise InputError(f"prior scales must be > 0, got {list(prior_scales)}")
     kinds = {"pooled": None}
     if offset_column is not None and fits[offset_column]:
         kinds["split"] = offset_column
     everyone = np.arange(L.shape[0])
-    loss = {k: np.zeros(L.shape[0]) for k in ("global", *kinds)}
+    loss = {"global": np.zeros(L.shape[0])}
+    loss.update({(k, v): np.zeros(L.shape[0]) for k in kinds for v in scales})
     for held in folds:
         rest = np.setdiff1d(everyone, held)
         Q = calibrated(rest)
         loss["global"][held] = binary_loss(Q[held], cols[held])
-        for kind, column in list(kinds.items()):
-            maps = fit_top_label_maps(Q, cols, t, rest, fits, column)
+        for key in [k for k in loss if k != "global"]:
+            kind, scale = key
+            maps = fit_top_label_maps(Q, cols, t, rest, fits, kinds[kind], prior_scale=scale)
             if maps is None:
                 if kind == "pooled":
                     return None, {}  # no answer of a mapped class to fit on
-                del kinds[kind], loss[kind]  # a fold without a healthy answer: no split
+                del loss[key]  # a fold without a healthy answer: no split
                 continue
-            loss[kind][held] = binary_loss(apply_top_label(Q[held], t[held], maps, fits,
-                                                           column), cols[held])
-    losses = {"global": float(loss["global"].mean()),
-              "top_label": float(loss["pooled"].mean()),
-              "standard_error": paired_standard_error(loss["global"], loss["pooled"])}
-    if "split" in kinds:
-        losses["split"] = float(loss["split"].mean())
-        losses["split_standard_error"] = paired_standard_error(loss["pooled"], loss["split"])
-    chosen, _ = one_standard_error(loss, ["global", *kinds])
+            loss[key][held] = binary_loss(apply_top_label(Q[held], t[held], maps, fits,
+                                                          kinds[kind]), cols[held])
+    order = ["global", *(k for k in (("pooled", v) for v in scales) if k in loss),
+             *(k for k in (("split", v) for v in scales) if k in loss)]
+    chosen, _ = one_standard_error(loss, order)
+    best = min(order[1:], key=lambda k: float(np.mean(loss[k])))
+    record = chosen if chosen != "global" else best
+    losses = {"global": float(loss["global"].mean()), "top_label": float(loss[best].mean()),
+              "standard_error": paired_standard_error(loss["global"], loss[best]),
+              "prior_scale": record[1], "split": float(record[0] == "split")}
+    losses.update({f"{k} {v:g}": float(loss[(k, v)].mean()) for k, v in order[1:]})
     if chosen == "global":
         return None, losses
     return fit_top_label_maps(calibrated(everyone), cols, t, everyone, fits,
-                              kinds[chosen]), losses
+                              kinds[chosen[0]], prior_scale=chosen[1]), losses
 
 
 LOG_ZERO = math.log(1e-300)  # log confidence of a class a fold's diagnoser never saw
