@@ -170,7 +170,7 @@ def test_the_diagnoser_applies_the_map_and_keeps_its_order(tmp_path):
     z = plain.normalised(X, np.zeros(60), np.zeros(60))
     logits, _, _ = plain._pattern_logits(z)
     Q = calibrated_log_confidence(logits, 1.7, np.array([0.0, 0.4]))
-    M = top_label_map(Q, plain.calibration_covariate(ds), np.array(w), 0.98)
+    M = top_label_map(Q, plain.calibration_covariate(ds)[:, 0], np.array(w), 0.98)
     np.testing.assert_allclose([d.best.confidence for d in after], np.exp(M.max(axis=1)),
                                atol=1e-12)
     _, ell, _ = top_label_log_odds(Q)
@@ -219,7 +219,7 @@ def test_every_answer_right_still_gives_a_bounded_map():
     w, loss = choose_top_label(L, truth, t, folds, None)
     # without a healthy column: the global calibration and one map at the default prior
     assert set(loss) == {"global", "top_label", "standard_error", "prior_scale", "split",
-                         "pooled 2.5"}
+                         "healthy_covariate", "pooled 2.5"}
     assert loss["split"] == 0.0 and loss["prior_scale"] == 2.5
     assert all(np.isfinite(v) for v in loss.values())
     Q = log_softmax(L, axis=1)

@@ -177,7 +177,7 @@ def test_the_diagnoser_applies_and_saves_the_healthy_map(tmp_path):
                                [d.best.confidence for d in got], atol=1e-12)
 
 
-@pytest.mark.parametrize("bad", [{"weights": [0, 1, 0, 0], "cap": 0.9},
+@pytest.mark.parametrize("bad", [{"weights": [0, 1, 0], "cap": 0.9},
                                  {"weights": [0, 1, float("inf")], "cap": 0.9},
                                  {"weights": [0, 1], "cap": 0.0},
                                  {"weights": [0, 1]},
@@ -192,3 +192,55 @@ def test_a_bad_healthy_map_in_a_file_is_a_clear_error(bad):
     doc["top_label"] = {"weights": [0, 1, 0, 0], "cap": 0.9, "healthy": bad}
     with pytest.raises(InputError, match="'top_label' must be null or"):
         FuzzyDiagnoser.from_dict(doc)
+
+
+def test_the_departure_covariate_is_the_severity_on_the_curve_extended_to_healthy():
+    # one fault whose curve is the point mu for severities 0.3-0.8 (fuzzy_cases): extended
+    # to healthy it is the segment from 0 (severity 0) to mu (severity s_lo = 0.3), so the
+    # nearest point of z has severity 0.3 clip(z·mu / mu·mu, 0, 1) and u = 2 clip(.) - 1
+    rng = np.random.default_rng(37)
+    mu = np.array([3.0, -2.0, 1.0])
+    fz = one_fault_diagnoser(mu, rng.standard_normal((40, 3)), "diagonal")
+    X = rng.uniform(-0.5, 1.5, (300, 1)) * mu + 0.3 * rng.standard_normal((300, 3))
+    cov = fz.calibration_covariate(as_dataset(X))
+    want = 2.0 * np.clip(X @ mu / (mu @ mu), 0.0, 1.0) - 1.0
+    # a projection on one segment, two routes: rounding only, 1e-12
+    np.testing.assert_allclose(cov[:, 1], want, atol=1e-12)
+    assert cov.shape == (300, 2) and np.all(np.abs(cov[:, 0]) <= 1.0)
+
+
+def test_the_healthy_map_with_its_covariate_recovers_a_known_law():
+    rng = np.random.default_rng(38)
+    w_true, v_true = np.array([0.6, 0.8, 0.5, 0.4]), np.array([1.0, 0.4, -1.5, 0.3])
+    Q, _, t, top, ell = answers_with_known_laws(200_000, w_true, np.zeros(2), rng)
+    u = rng.uniform(-1.0, 1.0, t.size)
+    H = top == HEALTHY_COLUMN
+    p = np.where(H, expit(top_label_design(ell, u) @ v_true),
+                 expit(top_label_design(ell, t) @ w_true))
+    right = rng.random(t.size) < p
+    truth = np.where(right, top, (top + rng.integers(1, 4, t.size)) % 4)
+    maps = fit_top_label_maps(Q, truth, np.column_stack([t, u]), np.arange(t.size),
+                              np.ones(4, bool), HEALTHY_COLUMN, healthy_covariate=True)
+    se_v = standard_errors(top_label_design(ell[H], u[H]), v_true)
+    # as for the two maps above: the prior's pull is below 1e-3, 5 standard errors
+    np.testing.assert_array_less(np.abs(np.array(maps["healthy"]["weights"]) - v_true),
+                                 5 * se_v)
+    assert se_v.max() < 0.06
+    # applied: a healthy answer's confidence is σ(v·[1, ℓ, u, uℓ]) within its bounds
+    M = apply_top_label(Q, np.column_stack([t, u]), maps, np.ones(4, bool), HEALTHY_COLUMN)
+    # the top suspect stays at least as likely as every other (equal at the floor: 1e-12)
+    rows = np.arange(t.size)
+    rest = np.where(np.arange(4) == top[:, None], -np.inf, M)
+    assert np.all(M[rows, top] >= rest.max(axis=1) - 1e-12)
+    others = np.where(np.arange(4) == top[:, None], -np.inf, Q)
+    c, p2 = np.exp(Q.max(axis=1)), np.exp(others.max(axis=1))
+    v = np.array(maps["healthy"]["weights"])
+    want = np.clip(expit(top_label_design(ell, u) @ v), p2 / (1 - c + p2),
+                   np.maximum(c, maps["healthy"]["cap"]))
+    # closed form against the log-odds route: rounding only, 1e-12
+    np.testing.assert_allclose(np.exp(M.max(axis=1))[H], want[H], atol=1e-12)
+    with pytest.raises(InputError, match="second covariate"):
+        apply_top_label(Q, t, maps, np.ones(4, bool), HEALTHY_COLUMN)
+    with pytest.raises(InputError, match="second covariate column"):
+        fit_top_label_maps(Q, truth, t, np.arange(t.size), np.ones(4, bool), HEALTHY_COLUMN,
+                           healthy_covariate=True)

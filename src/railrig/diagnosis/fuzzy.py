@@ -388,13 +388,32 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         return self.inference == "pattern"
 
     def calibration_covariate(self, ds: xr.Dataset) -> np.ndarray:
-        """The covariate ``t`` in ``[−1, 1]`` of the top-label calibration of each case of
-        ``ds`` (module docstring), from the diagnoser's output only, shape (cases,)."""
+        """The covariates ``[t, u]`` in ``[−1, 1]`` of the top-label calibration of each case
+        of ``ds`` (module docstring), from the diagnoser's output only, shape (cases, 2)."""
         if self.inference != "pattern":
             raise InputError("the top-label calibration needs the pattern inference")
         z = self._dataset_z(ds)
         logit, sev, _ = self._pattern_logits(z)
-        return self._severity_covariate(logit, sev)
+        return self._covariates(z, logit, sev)
+
+    def _covariates(self, z: np.ndarray, logit: np.ndarray, sev: np.ndarray) -> np.ndarray:
+        return np.column_stack([self._severity_covariate(logit, sev),
+                                self._departure_covariate(z, logit)])
+
+    def _departure_covariate(self, z: np.ndarray, logit: np.ndarray) -> np.ndarray:
+        """``u``: the severity ``ŝ₀`` at the nearest point of the best-scoring single-fault
+        curve extended to the healthy point (``z = 0`` at severity 0, the baseline), mapped
+        from ``[0, s_lo]`` to ``[−1, 1]`` and clipped; how far the case has gone from healthy
+        towards that fault, the covariate of the healthy answers."""
+        n = len(self.rules)
+        if n == 0:
+            return np.zeros(logit.shape[0])
+        zs, C = self._coordinates(z)
+        best = np.argmax(logit[:, :n], axis=1)
+        C0 = np.concatenate([np.zeros((n, 1, C.shape[2])), C], axis=1)
+        _, s0 = _nearest_on_curves(zs, C0, np.array([1.0, *self.factors]))
+        lo = 1.0 - max(self.factors)
+        return np.clip(2.0 * s0[np.arange(best.size), best] / lo - 1.0, -1.0, 1.0)
 
     def _severity_covariate(self, logit: np.ndarray, sev: np.ndarray) -> np.ndarray:
         n = len(self.rules)
@@ -747,7 +766,7 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         orders = np.argsort(-Q, axis=1, kind="stable")  # the top-label map keeps it
         if self.top_label is not None:  # answers naming one element or none
             mapped = np.arange(Q.shape[1]) <= len(self.rules)
-            Q = apply_top_label(Q, self._severity_covariate(logits, sev), self.top_label,
+            Q = apply_top_label(Q, self._covariates(z, logits, sev), self.top_label,
                                 mapped, len(self.rules))
         conf = np.exp(Q)
         return [Diagnosis(tuple(Suspect(labels[i], float(c[i]), float(sv[i])) for i in order),
@@ -858,14 +877,14 @@ class FuzzyDiagnoser(RecordingDiagnoser):
 def _top_label_from(value: Any) -> dict[str, Any] | None:
     """The ``top_label`` field of a diagnoser file, checked: null, or ``weights`` (four
     finite numbers) and ``cap`` (a number in (0, 1)), and optionally ``healthy`` (the map of
-    the answers naming healthy: ``weights``, two finite numbers, and ``cap``)."""
+    the answers naming healthy: ``weights``, two or four finite numbers, and ``cap``)."""
     if value is None:
         return None
     expected = ("diagnoser file: 'top_label' must be null or {\"weights\": four finite "
-                "numbers, \"cap\": a number in (0, 1)[, \"healthy\": {\"weights\": two "
-                "finite numbers, \"cap\": a number in (0, 1)}]}")
+                "numbers, \"cap\": a number in (0, 1)[, \"healthy\": {\"weights\": two or "
+                "four finite numbers, \"cap\": a number in (0, 1)}]}")
 
-    def checked(part: Any, keys: set[str], n_weights: int) -> dict[str, Any]:
+    def checked(part: Any, keys: set[str], n_weights: tuple[int, ...]) -> dict[str, Any]:
         if not isinstance(part, dict) or set(part) - {"healthy"} != keys:
             raise InputError(f"{expected}, got {value!r}")
         try:
@@ -873,15 +892,15 @@ def _top_label_from(value: Any) -> dict[str, Any] | None:
             cap = float(part["cap"])
         except (TypeError, ValueError) as err:
             raise InputError(f"{expected}, got {value!r}") from err
-        if len(w) != n_weights or not np.all(np.isfinite(w)) or not 0.0 < cap < 1.0:
+        if len(w) not in n_weights or not np.all(np.isfinite(w)) or not 0.0 < cap < 1.0:
             raise InputError(f"{expected}, got {value!r}")
         return {"weights": w, "cap": cap}
 
-    out = checked(value, {"weights", "cap"}, 4)
+    out = checked(value, {"weights", "cap"}, (4,))
     if "healthy" in value:
         if not isinstance(value["healthy"], dict) or "healthy" in value["healthy"]:
             raise InputError(f"{expected}, got {value!r}")
-        out["healthy"] = checked(value["healthy"], {"weights", "cap"}, 2)
+        out["healthy"] = checked(value["healthy"], {"weights", "cap"}, (2, 4))
     return out
 
 

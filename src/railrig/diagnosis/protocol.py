@@ -74,7 +74,8 @@ __all__ = ["calibrate", "fit_temperature", "fit_temperature_offset",
            "plot_reliability", "DISTINGUISH_SIGMAS", "pair_distinguishability",
            "fit_top_label", "top_label_map", "top_label_design", "top_label_log_odds",
            "choose_top_label", "TOP_LABEL_PRIOR", "one_standard_error",
-           "paired_standard_error", "fit_top_label_maps", "apply_top_label"]
+           "paired_standard_error", "fit_top_label_maps", "apply_top_label",
+           "split_covariate"]
 
 DISTINGUISH_SIGMAS = 3.0  # pattern distance (in σ) below which two faults look alike
 
@@ -358,27 +359,43 @@ def one_standard_error(loss: Mapping[Any, np.ndarray], simplest_first: Sequence
     return best, 0.0
 
 
+def split_covariate(covariate: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """The covariates of the top-label maps: ``t`` of the fault answers and, where
+    ``covariate`` has a second column, ``u`` of the healthy answers (else None)."""
+    c = np.asarray(covariate, float)
+    if c.ndim == 1:
+        return c, None
+    if c.ndim == 2 and c.shape[1] == 2:
+        return c[:, 0], c[:, 1]
+    raise InputError(f"top-label covariate must have shape (cases,) or (cases, 2), got "
+                     f"{c.shape}")
+
+
 def fit_top_label_maps(log_confidence: np.ndarray, truth_column: np.ndarray,
                        covariate: np.ndarray, rows: np.ndarray, mapped: np.ndarray,
                        healthy_column: int | None = None, *,
-                       prior_scale: float = TOP_LABEL_PRIOR) -> dict[str, Any] | None:
+                       prior_scale: float = TOP_LABEL_PRIOR,
+                       healthy_covariate: bool = False) -> dict[str, Any] | None:
     """The top-label map(s) fitted on the cases ``rows`` of calibrated log confidences.
 
     Without ``healthy_column``: one map (:func:`fit_top_label`) of every case whose top answer
-    is a ``mapped`` class, ``{"weights": w, "cap": (n + 1)/(n + 2)}`` for its ``n`` cases.
-    With it: that map of the answers naming another mapped class, and a second one,
-    ``c' = σ(v₀ + v₁ ℓ)`` without the covariate, of the answers naming the class
-    ``healthy_column`` (under ``"healthy"``: ``{"weights": [v₀, v₁], "cap": …}``, Laplace's
-    cap for its own number of cases).  Both at the prior scale ``prior_scale``
-    (:func:`fit_top_label`).  Top-label calibration is conditional on the answer
-    given (C. Gupta, A. Ramdas, ICLR 2022, their definition of top-label calibration,
-    ``P(Y = ĉ | ĉ, c)``); the healthy answer is the one class whose covariate says nothing
-    of it (the fuzzy diagnoser's ``t`` is a severity on a *fault* curve, at its mildest end
-    for nearly every case called healthy).  None: no case to fit a map on.
+    is a ``mapped`` class, ``{"weights": w, "cap": (n + 1)/(n + 2)}`` for its ``n`` cases,
+    with the covariate ``t`` (:func:`split_covariate`).  With it: that map of the answers
+    naming another mapped class, and a second one of the answers naming the class
+    ``healthy_column``, under ``"healthy"`` with Laplace's cap for its own number of cases:
+    ``c' = σ(v₀ + v₁ ℓ)`` (``weights`` ``[v₀, v₁]``) or, with ``healthy_covariate``, ``c' =
+    σ(v·[1, ℓ, u, u ℓ])`` with the second covariate ``u`` (four weights).  Both at the prior
+    scale ``prior_scale``.  Top-label calibration is conditional on the answer given (C.
+    Gupta, A. Ramdas, ICLR 2022, their definition of top-label calibration,
+    ``P(Y = ĉ | ĉ, c)``); the healthy answer is the one class whose covariate ``t`` says
+    nothing of it (the fuzzy diagnoser's ``t`` is a severity on a *fault* curve, at its
+    mildest end for nearly every case called healthy).  None: no case to fit a map on.
     """
     Q = np.asarray(log_confidence, float)
     cols = np.asarray(truth_column, int)
-    t = np.asarray(covariate, float)
+    t, u = split_covariate(covariate)
+    if healthy_covariate and u is None:
+        raise InputError("a healthy map with a covariate needs a second covariate column")
     rows = np.asarray(rows, int)
     fits = np.asarray(mapped, bool).copy()
     if healthy_column is not None:
@@ -396,9 +413,9 @@ def fit_top_label_maps(log_confidence: np.ndarray, truth_column: np.ndarray,
         said = rows[top[rows] == healthy_column]
         if said.size == 0:
             return None
-        v = fit_top_label(ell[said], np.zeros(said.size), right[said],
-                          prior_scale=prior_scale)
-        out["healthy"] = {"weights": [float(v[0]), float(v[1])],
+        v = fit_top_label(ell[said], u[said] if healthy_covariate else np.zeros(said.size),
+                          right[said], prior_scale=prior_scale)
+        out["healthy"] = {"weights": [float(x) for x in (v if healthy_covariate else v[:2])],
                           "cap": (said.size + 1.0) / (said.size + 2.0)}
     return out
 
@@ -407,23 +424,29 @@ def apply_top_label(log_confidence: np.ndarray, covariate: np.ndarray,
                     top_label: Mapping[str, Any], mapped: np.ndarray,
                     healthy_column: int | None = None) -> np.ndarray:
     """The map(s) of :func:`fit_top_label_maps` applied with :func:`top_label_map`: the
-    answers naming a ``mapped`` class by ``weights`` and ``cap`` and, where ``top_label`` has
-    a ``"healthy"`` map, the answers naming ``healthy_column`` by that one instead (with
-    ``t = 0``, the weights of ``t`` zero).  The order of the suspects is kept."""
+    answers naming a ``mapped`` class by ``weights`` and ``cap`` with the covariate ``t``
+    and, where ``top_label`` has a ``"healthy"`` map, the answers naming ``healthy_column``
+    by that one instead (two weights: without a covariate; four: with ``u``, the second
+    column of ``covariate``).  The order of the suspects is kept."""
+    t, u = split_covariate(covariate)
     fits = np.asarray(mapped, bool).copy()
     healthy = top_label.get("healthy")
     if healthy is not None:
         if healthy_column is None:
             raise InputError("a top-label map of the healthy answers needs the healthy column")
         fits[healthy_column] = False
-    out = top_label_map(log_confidence, covariate, np.asarray(top_label["weights"], float),
+    out = top_label_map(log_confidence, t, np.asarray(top_label["weights"], float),
                         float(top_label["cap"]), fits)
     if healthy is not None:
         only = np.zeros(fits.size, bool)
         only[healthy_column] = True
         v = np.asarray(healthy["weights"], float)
-        out = top_label_map(out, np.zeros(out.shape[0]), np.array([v[0], v[1], 0.0, 0.0]),
-                            float(healthy["cap"]), only)
+        if v.size == 4 and u is None:
+            raise InputError("this top-label map of the healthy answers needs the second "
+                             "covariate")
+        v, uu = (v, u) if v.size == 4 else (np.array([v[0], v[1], 0.0, 0.0]),
+                                             np.zeros(out.shape[0]))
+        out = top_label_map(out, uu, v, float(healthy["cap"]), only)
     return out
 
 
@@ -437,7 +460,9 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
     The candidates, simplest first: the global calibration alone; one top-label map of
     every answer of a mapped class (``pooled``, four weights); and, where ``offset_column``
     (the fuzzy diagnoser's healthy class) is mapped, one map of the fault answers and one of
-    the healthy answers (``split``, six weights, :func:`fit_top_label_maps`); each map at
+    the healthy answers (``split``, six weights, :func:`fit_top_label_maps`) and, where
+    ``covariate`` has a second column ``u``, the healthy map with ``u`` (``split+u``, eight
+    weights); each map at
     every prior scale of ``prior_scales`` (the strongest prior, the simplest, first within
     each; by default the one scale :data:`TOP_LABEL_PRIOR`).  For each fold, the
     temperature (and offset, :func:`fit_temperature_offset`) and the map(s) are fitted on
@@ -463,7 +488,7 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
     truth_column : numpy.ndarray
         Column of each case's true class.
     covariate : numpy.ndarray
-        ``t`` of each case.
+        ``t`` of each case, (cases,), or ``[t, u]``, (cases, 2) (:func:`split_covariate`).
     folds : sequence of numpy.ndarray
         Row indices of each fold (every row in one fold).
     offset_column : int or None
@@ -480,13 +505,15 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
         ``top_label`` for :func:`apply_top_label` (:func:`fit_top_label_maps`); the
         record of the choice (mean binary log-losses over all cases): ``global``,
         ``top_label`` (the candidate map of smallest log-loss), ``standard_error`` (of the
-        paired difference global − that map), ``prior_scale`` and ``split`` (1 or 0) of the
-        map chosen (of the best one when none is kept), and the log-loss of every
-        candidate, ``pooled s`` and ``split s`` for each prior scale ``s``.
+        paired difference global − that map), ``prior_scale``, ``split`` and
+        ``healthy_covariate`` (1 or 0) of the map chosen (of the best one when none is
+        kept), and the log-loss of every candidate, ``pooled s``, ``split s`` and
+        ``split+u s`` for each prior scale ``s``.
     """
     L = np.asarray(log_confidence, float)
     cols = np.asarray(truth_column, int)
     t = np.asarray(covariate, float)
+    has_u = split_covariate(t)[1] is not None
     fits = np.ones(L.shape[1], bool) if mapped is None else np.asarray(mapped, bool)
 
     def calibrated(rows: np.ndarray) -> np.ndarray:
@@ -505,9 +532,11 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
     scales = [float(v) for v in prior_scales]
     if not scales or not all(v > 0 for v in scales):
         raise InputError(f"prior scales must be > 0, got {list(prior_scales)}")
-    kinds = {"pooled": None}
+    kinds: dict[str, tuple[int | None, bool]] = {"pooled": (None, False)}
     if offset_column is not None and fits[offset_column]:
-        kinds["split"] = offset_column
+        kinds["split"] = (offset_column, False)
+        if has_u:
+            kinds["split+u"] = (offset_column, True)
     everyone = np.arange(L.shape[0])
     loss = {"global": np.zeros(L.shape[0])}
     loss.update({(k, v): np.zeros(L.shape[0]) for k in kinds for v in scales})
@@ -517,27 +546,31 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
         loss["global"][held] = binary_loss(Q[held], cols[held])
         for key in [k for k in loss if k != "global"]:
             kind, scale = key
-            maps = fit_top_label_maps(Q, cols, t, rest, fits, kinds[kind], prior_scale=scale)
+            column, with_u = kinds[kind]
+            maps = fit_top_label_maps(Q, cols, t, rest, fits, column, prior_scale=scale,
+                                      healthy_covariate=with_u)
             if maps is None:
                 if kind == "pooled":
                     return None, {}  # no answer of a mapped class to fit on
                 del loss[key]  # a fold without a healthy answer: no split
                 continue
             loss[key][held] = binary_loss(apply_top_label(Q[held], t[held], maps, fits,
-                                                          kinds[kind]), cols[held])
-    order = ["global", *(k for k in (("pooled", v) for v in scales) if k in loss),
-             *(k for k in (("split", v) for v in scales) if k in loss)]
+                                                          column), cols[held])
+    order = ["global", *(key for kind in kinds for key in ((kind, v) for v in scales)
+                         if key in loss)]
     chosen, _ = one_standard_error(loss, order)
     best = min(order[1:], key=lambda k: float(np.mean(loss[k])))
     record = chosen if chosen != "global" else best
     losses = {"global": float(loss["global"].mean()), "top_label": float(loss[best].mean()),
               "standard_error": paired_standard_error(loss["global"], loss[best]),
-              "prior_scale": record[1], "split": float(record[0] == "split")}
+              "prior_scale": record[1], "split": float(record[0] != "pooled"),
+              "healthy_covariate": float(record[0] == "split+u")}
     losses.update({f"{k} {v:g}": float(loss[(k, v)].mean()) for k, v in order[1:]})
     if chosen == "global":
         return None, losses
-    return fit_top_label_maps(calibrated(everyone), cols, t, everyone, fits,
-                              kinds[chosen[0]], prior_scale=chosen[1]), losses
+    column, with_u = kinds[chosen[0]]
+    return fit_top_label_maps(calibrated(everyone), cols, t, everyone, fits, column,
+                              prior_scale=chosen[1], healthy_covariate=with_u), losses
 
 
 LOG_ZERO = math.log(1e-300)  # log confidence of a class a fold's diagnoser never saw
@@ -599,8 +632,9 @@ def cross_fit(trainer: Callable[[xr.Dataset], Any], train: xr.Dataset, *, n_fold
     col = {lb: i for i, lb in enumerate(labels)}
     L = np.full((len(truth), len(labels)), LOG_ZERO)
     dist = np.full(len(truth), np.nan)
-    # the top-label calibration's covariate of each case, from its fold's diagnoser
-    covariate = np.zeros(len(truth)) if getattr(final, "supports_top_label", False) else None
+    # the top-label calibration's covariate(s) of each case, from its fold's diagnoser
+    top_label = getattr(final, "supports_top_label", False)
+    covariate = None
     for k, held in enumerate(folds, start=1):
         rest = np.setdiff1d(np.arange(len(truth)), held)
         try:
@@ -615,8 +649,11 @@ def cross_fit(trainer: Callable[[xr.Dataset], Any], train: xr.Dataset, *, n_fold
             if lb in col:
                 L[held, col[lb]] = np.maximum(Lk[:, j], LOG_ZERO)
         named = [lab_k[j] for j in np.argmax(Lk, axis=1)]
-        if covariate is not None:
-            covariate[held] = sub.calibration_covariate(train.isel(case=held))
+        if top_label:
+            c_k = np.asarray(sub.calibration_covariate(train.isel(case=held)), float)
+            if covariate is None:
+                covariate = np.zeros((len(truth), *c_k.shape[1:]))
+            covariate[held] = c_k
         test = NoveltyTest().fit(F[rest], p[rest], v[rest], [truth[k] for k in rest])
         dist[held] = test.distance(F[held], p[held], v[held], named)
     rows = np.array([k for k, t in enumerate(truth) if t in col])
