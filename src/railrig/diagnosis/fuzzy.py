@@ -124,7 +124,12 @@ curve) mapped linearly from the curves' severity range ``[s_lo, s_hi]`` to ``[�
 clipped; the other suspects are rescaled by ``(1 − c')/(1 − c)`` and the order of the
 suspects is kept exactly; an answer naming a pair keeps its confidence (``ŝ`` is a
 single-fault severity) (:func:`railrig.diagnosis.protocol.top_label_map`; fitted and
-chosen by :func:`railrig.diagnosis.protocol.choose_top_label`).  Measured reason: one
+chosen by :func:`railrig.diagnosis.protocol.choose_top_label`).  Where the held folds support
+it, the answers naming healthy have a map of their own, ``σ(v·[1, ℓ, u, u ℓ])`` with ``u`` the
+severity at the nearest point of the best single-fault curve *extended to the healthy point*
+(``z = 0`` at severity 0), mapped from ``[0, s_lo]`` to ``[−1, 1]`` and clipped: how far the
+case has gone from healthy towards that fault (``t`` is at the mildest end of the curve for
+nearly every case called healthy and says nothing of them).  Measured reason: one
 temperature fitted on a 30–80 % severity mixture leaves the top confidence of the
 mid-severity and healthy cases too low, and a calibration of all logits by ``ŝ`` changes
 the order of the suspects.
