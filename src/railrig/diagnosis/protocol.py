@@ -21,7 +21,10 @@ The protocol
    it (the fuzzy pattern diagnoser) the top confidence alone is then recalibrated with a
    covariate of the case, the order of the suspects kept (:func:`choose_top_label`,
    :func:`top_label_map`; top-label calibration, Gupta and Ramdas, ICLR 2022), where that
-   lowers the held-fold log-loss by more than its standard error.  The
+   lowers the held-fold log-loss by more than its standard error: one map for all answers,
+   or one for the fault answers and one for the healthy answers, with or without a
+   covariate of their own (:func:`fit_top_label_maps`, :func:`apply_top_label`), chosen
+   by the same rule.  The
    same folds set the threshold of the "unknown" distance test
    (:class:`~railrig.diagnosis.novelty.NoveltyTest`): the ``1 − α`` quantile of the
    out-of-fold distances to the class each fold's diagnoser named, ``α`` the stated
