@@ -170,7 +170,7 @@ def test_the_diagnoser_applies_the_map_and_keeps_its_order(tmp_path):
     z = plain.normalised(X, np.zeros(60), np.zeros(60))
     logits, _, _ = plain._pattern_logits(z)
     Q = calibrated_log_confidence(logits, 1.7, np.array([0.0, 0.4]))
-    M = top_label_map(Q, plain.calibration_covariate(ds), np.array(w), 0.98)
+    M = top_label_map(Q, plain.calibration_covariate(ds)[:, 0], np.array(w), 0.98)
     np.testing.assert_allclose([d.best.confidence for d in after], np.exp(M.max(axis=1)),
                                atol=1e-12)
     _, ell, _ = top_label_log_odds(Q)
@@ -202,6 +202,10 @@ def test_the_fit_rejects_bad_input():
         fit_top_label(np.zeros(0), np.zeros(0), np.zeros(0, bool))
     with pytest.raises(InputError, match="prior_scale"):
         fit_top_label(np.zeros(3), np.zeros(3), np.ones(3, bool), prior_scale=0.0)
+    rng = np.random.default_rng(18)
+    L, truth, t, folds = sharpness_cases(300, True, rng)
+    with pytest.raises(InputError, match="prior scales must be > 0"):
+        choose_top_label(L, truth, t, folds, 3, prior_scales=(2.5, -1.0))
 
 
 def test_every_answer_right_still_gives_a_bounded_map():
@@ -213,7 +217,10 @@ def test_every_answer_right_still_gives_a_bounded_map():
     t = rng.uniform(-1.0, 1.0, 900)
     folds = np.array_split(rng.permutation(900), 3)
     w, loss = choose_top_label(L, truth, t, folds, None)
-    assert set(loss) == {"global", "top_label", "standard_error"}
+    # without a healthy column: the global calibration and one map at the default prior
+    assert set(loss) == {"global", "top_label", "standard_error", "prior_scale", "split",
+                         "healthy_covariate", "pooled 2.5"}
+    assert loss["split"] == 0.0 and loss["prior_scale"] == 2.5
     assert all(np.isfinite(v) for v in loss.values())
     Q = log_softmax(L, axis=1)
     _, ell, _ = top_label_log_odds(Q)

@@ -21,7 +21,10 @@ The protocol
    it (the fuzzy pattern diagnoser) the top confidence alone is then recalibrated with a
    covariate of the case, the order of the suspects kept (:func:`choose_top_label`,
    :func:`top_label_map`; top-label calibration, Gupta and Ramdas, ICLR 2022), where that
-   lowers the held-fold log-loss by more than its standard error.  The
+   lowers the held-fold log-loss by more than its standard error: one map for all answers,
+   or one for the fault answers and one for the healthy answers, with or without a
+   covariate of their own (:func:`fit_top_label_maps`, :func:`apply_top_label`), chosen
+   by the same rule.  The
    same folds set the threshold of the "unknown" distance test
    (:class:`~railrig.diagnosis.novelty.NoveltyTest`): the ``1 − α`` quantile of the
    out-of-fold distances to the class each fold's diagnoser named, ``α`` the stated
@@ -74,7 +77,8 @@ __all__ = ["calibrate", "fit_temperature", "fit_temperature_offset",
            "plot_reliability", "DISTINGUISH_SIGMAS", "pair_distinguishability",
            "fit_top_label", "top_label_map", "top_label_design", "top_label_log_odds",
            "choose_top_label", "TOP_LABEL_PRIOR", "one_standard_error",
-           "paired_standard_error"]
+           "paired_standard_error", "fit_top_label_maps", "apply_top_label",
+           "split_covariate"]
 
 DISTINGUISH_SIGMAS = 3.0  # pattern distance (in σ) below which two faults look alike
 
@@ -358,22 +362,127 @@ def one_standard_error(loss: Mapping[Any, np.ndarray], simplest_first: Sequence
     return best, 0.0
 
 
+def split_covariate(covariate: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """The covariates of the top-label maps: ``t`` of the fault answers and, where
+    ``covariate`` has a second column, ``u`` of the healthy answers (else None)."""
+    c = np.asarray(covariate, float)
+    if c.ndim == 1:
+        return c, None
+    if c.ndim == 2 and c.shape[1] == 2:
+        return c[:, 0], c[:, 1]
+    raise InputError(f"top-label covariate must have shape (cases,) or (cases, 2), got "
+                     f"{c.shape}")
+
+
+def fit_top_label_maps(log_confidence: np.ndarray, truth_column: np.ndarray,
+                       covariate: np.ndarray, rows: np.ndarray, mapped: np.ndarray,
+                       healthy_column: int | None = None, *,
+                       prior_scale: float = TOP_LABEL_PRIOR,
+                       healthy_covariate: bool = False) -> dict[str, Any] | None:
+    """The top-label map(s) fitted on the cases ``rows`` of calibrated log confidences.
+
+    Without ``healthy_column``: one map (:func:`fit_top_label`) of every case whose top answer
+    is a ``mapped`` class, ``{"weights": w, "cap": (n + 1)/(n + 2)}`` for its ``n`` cases,
+    with the covariate ``t`` (:func:`split_covariate`).  With it: that map of the answers
+    naming another mapped class, and a second one of the answers naming the class
+    ``healthy_column``, under ``"healthy"`` with Laplace's cap for its own number of cases:
+    ``c' = σ(v₀ + v₁ ℓ)`` (``weights`` ``[v₀, v₁]``) or, with ``healthy_covariate``, ``c' =
+    σ(v·[1, ℓ, u, u ℓ])`` with the second covariate ``u`` (four weights).  Both at the prior
+    scale ``prior_scale``.  Top-label calibration is conditional on the answer given (C.
+    Gupta, A. Ramdas, ICLR 2022, their definition of top-label calibration,
+    ``P(Y = ĉ | ĉ, c)``); the healthy answer is the one class whose covariate ``t`` says
+    nothing of it (the fuzzy diagnoser's ``t`` is a severity on a *fault* curve, at its
+    mildest end for nearly every case called healthy).  None: no case to fit a map on.
+    """
+    Q = np.asarray(log_confidence, float)
+    cols = np.asarray(truth_column, int)
+    t, u = split_covariate(covariate)
+    if healthy_covariate and u is None:
+        raise InputError("a healthy map with a covariate needs a second covariate column")
+    rows = np.asarray(rows, int)
+    fits = np.asarray(mapped, bool).copy()
+    if healthy_column is not None:
+        fits[healthy_column] = False
+    top, ell, _ = top_label_log_odds(Q)
+    right = top == cols
+    use = rows[fits[top[rows]]]
+    if use.size == 0:
+        return None
+    # (all right: the prior keeps the weights finite, the cap the map)
+    w = fit_top_label(ell[use], t[use], right[use], prior_scale=prior_scale)
+    out: dict[str, Any] = {"weights": [float(v) for v in w],
+                           "cap": (use.size + 1.0) / (use.size + 2.0)}
+    if healthy_column is not None:
+        said = rows[top[rows] == healthy_column]
+        if said.size == 0:
+            return None
+        v = fit_top_label(ell[said], u[said] if healthy_covariate else np.zeros(said.size),
+                          right[said], prior_scale=prior_scale)
+        out["healthy"] = {"weights": [float(x) for x in (v if healthy_covariate else v[:2])],
+                          "cap": (said.size + 1.0) / (said.size + 2.0)}
+    return out
+
+
+def apply_top_label(log_confidence: np.ndarray, covariate: np.ndarray,
+                    top_label: Mapping[str, Any], mapped: np.ndarray,
+                    healthy_column: int | None = None) -> np.ndarray:
+    """The map(s) of :func:`fit_top_label_maps` applied with :func:`top_label_map`: the
+    answers naming a ``mapped`` class by ``weights`` and ``cap`` with the covariate ``t``
+    and, where ``top_label`` has a ``"healthy"`` map, the answers naming ``healthy_column``
+    by that one instead (two weights: without a covariate; four: with ``u``, the second
+    column of ``covariate``).  The order of the suspects is kept."""
+    t, u = split_covariate(covariate)
+    fits = np.asarray(mapped, bool).copy()
+    healthy = top_label.get("healthy")
+    if healthy is not None:
+        if healthy_column is None:
+            raise InputError("a top-label map of the healthy answers needs the healthy column")
+        fits[healthy_column] = False
+    out = top_label_map(log_confidence, t, np.asarray(top_label["weights"], float),
+                        float(top_label["cap"]), fits)
+    if healthy is not None:
+        only = np.zeros(fits.size, bool)
+        only[healthy_column] = True
+        v = np.asarray(healthy["weights"], float)
+        if v.size == 4 and u is None:
+            raise InputError("this top-label map of the healthy answers needs the second "
+                             "covariate")
+        v, uu = (v, u) if v.size == 4 else (np.array([v[0], v[1], 0.0, 0.0]),
+                                             np.zeros(out.shape[0]))
+        out = top_label_map(out, uu, v, float(healthy["cap"]), only)
+    return out
+
+
 def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
                      covariate: np.ndarray, folds: Sequence[np.ndarray],
-                     offset_column: int | None, mapped: np.ndarray | None = None
+                     offset_column: int | None, mapped: np.ndarray | None = None,
+                     prior_scales: Sequence[float] = (TOP_LABEL_PRIOR,)
                      ) -> tuple[dict[str, Any] | None, dict[str, float]]:
-    """Whether to recalibrate the top label, from the out-of-fold predictions alone.
+    """Whether to recalibrate the top label, and how, from the out-of-fold predictions alone.
 
-    For each fold, the temperature (and offset, :func:`fit_temperature_offset`) and the
-    top-label weights (:func:`fit_top_label`) are fitted on the other folds' out-of-fold
-    predictions and score the fold's cases (binary log-loss of "top answer right"): the
-    map is kept only where its mean held-fold log-loss is lower than that of the global
-    calibration alone by more than the standard error of the paired difference (the
-    one-standard-error rule, Hastie, Tibshirani, Friedman, 2nd ed., §7.10).  Kept, it is
-    fitted on all cases at the calibration fitted on all of them.  Only the cases whose top
-    answer is a ``mapped`` class are fitted and mapped (for the fuzzy diagnoser the single
-    faults and healthy: its covariate, a severity on the best single-fault curve, says
-    nothing of an answer naming a pair); the cap is Laplace's for their number.
+    The candidates, simplest first: the global calibration alone; one top-label map of
+    every answer of a mapped class (``pooled``, four weights); and, where ``offset_column``
+    (the fuzzy diagnoser's healthy class) is mapped, one map of the fault answers and one of
+    the healthy answers (``split``, six weights, :func:`fit_top_label_maps`) and, where
+    ``covariate`` has a second column ``u``, the healthy map with ``u`` (``split+u``, eight
+    weights); each map at
+    every prior scale of ``prior_scales`` (the strongest prior, the simplest, first within
+    each; by default the one scale :data:`TOP_LABEL_PRIOR`).  For each fold, the
+    temperature (and offset, :func:`fit_temperature_offset`) and the map(s) are fitted on
+    the other folds' out-of-fold predictions and score the fold's cases (binary log-loss of
+    "top answer right"); the simplest candidate whose mean held-fold log-loss exceeds the
+    smallest by at most the standard error of the paired difference is taken (the
+    one-standard-error rule, Hastie, Tibshirani, Friedman, 2nd ed., §7.10;
+    :func:`one_standard_error`), then fitted on all cases at the calibration fitted on all
+    of them.  Only the cases whose top answer is a ``mapped`` class are fitted and mapped
+    (for the fuzzy diagnoser the single faults and healthy: its covariate, a severity on
+    the best single-fault curve, says nothing of an answer naming a pair); each cap is
+    Laplace's for the number of cases of its map.  (Measured on the coach's out-of-fold
+    predictions, a grid of prior scales from 1 to 100 ends at its weakest: the held-fold
+    log-loss falls as the prior weakens while the weights grow, 3.7 to 58, where the answers
+    are nearly separable, so that the cap and not the prior then bounds the map; on the
+    freight wagon it ends at its strongest. Such a choice is set by the ends of the grid,
+    not by the data: the default is the one scale.)
 
     Parameters
     ----------
@@ -382,24 +491,32 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
     truth_column : numpy.ndarray
         Column of each case's true class.
     covariate : numpy.ndarray
-        ``t`` of each case.
+        ``t`` of each case, (cases,), or ``[t, u]``, (cases, 2) (:func:`split_covariate`).
     folds : sequence of numpy.ndarray
         Row indices of each fold (every row in one fold).
     offset_column : int or None
         Column of the class with a log-prior offset (the fuzzy diagnoser's healthy class).
     mapped : numpy.ndarray of bool, optional
         Per class, whether top answers of that class are mapped (default all).
+    prior_scales : sequence of float
+        Prior standard deviations of the weights searched (:func:`fit_top_label`),
+        strongest first.
 
     Returns
     -------
     (top_label or None, held-fold log-losses)
-        ``top_label``: ``{"weights": w, "cap": (n + 1)/(n + 2)}`` for :func:`top_label_map`
-        (``n`` fitted cases); the log-losses: ``global``, ``top_label`` (mean binary
-        log-losses over all cases) and ``standard_error``.
+        ``top_label`` for :func:`apply_top_label` (:func:`fit_top_label_maps`); the
+        record of the choice (mean binary log-losses over all cases): ``global``,
+        ``top_label`` (the candidate map of smallest log-loss), ``standard_error`` (of the
+        paired difference global − that map), ``prior_scale``, ``split`` and
+        ``healthy_covariate`` (1 or 0) of the map chosen (of the best one when none is
+        kept), and the log-loss of every candidate, ``pooled s``, ``split s`` and
+        ``split+u s`` for each prior scale ``s``.
     """
     L = np.asarray(log_confidence, float)
     cols = np.asarray(truth_column, int)
     t = np.asarray(covariate, float)
+    has_u = split_covariate(t)[1] is not None
     fits = np.ones(L.shape[1], bool) if mapped is None else np.asarray(mapped, bool)
 
     def calibrated(rows: np.ndarray) -> np.ndarray:
@@ -410,36 +527,53 @@ def choose_top_label(log_confidence: np.ndarray, truth_column: np.ndarray,
         off[offset_column] = b
         return calibrated_log_confidence(L, T, off)
 
+    def binary_loss(Qx: np.ndarray, truth: np.ndarray) -> np.ndarray:
+        tp, lo, _ = top_label_log_odds(Qx)
+        # -ln c for a right top answer, -ln(1 - c) for a wrong one, from the log-odds
+        return np.where(tp == truth, np.logaddexp(0.0, -lo), np.logaddexp(0.0, lo))
+
+    scales = [float(v) for v in prior_scales]
+    if not scales or not all(v > 0 for v in scales):
+        raise InputError(f"prior scales must be > 0, got {list(prior_scales)}")
+    kinds: dict[str, tuple[int | None, bool]] = {"pooled": (None, False)}
+    if offset_column is not None and fits[offset_column]:
+        kinds["split"] = (offset_column, False)
+        if has_u:
+            kinds["split+u"] = (offset_column, True)
     everyone = np.arange(L.shape[0])
-    loss_global = np.zeros(L.shape[0])
-    loss_top = np.zeros(L.shape[0])
+    loss = {"global": np.zeros(L.shape[0])}
+    loss.update({(k, v): np.zeros(L.shape[0]) for k in kinds for v in scales})
     for held in folds:
         rest = np.setdiff1d(everyone, held)
         Q = calibrated(rest)
-        top, ell, _ = top_label_log_odds(Q)
-        right = top == cols
-        use = rest[fits[top[rest]]]
-        if use.size == 0:
-            return None, {}  # no answer of a mapped class to fit on
-        # (all right on these folds: the prior keeps the weights finite, the cap the map)
-        w = fit_top_label(ell[use], t[use], right[use])
-        Qm = top_label_map(Q[held], t[held], w, (use.size + 1.0) / (use.size + 2.0), fits)
-        for Qx, loss in ((Q[held], loss_global), (Qm, loss_top)):
-            tp, lo, _ = top_label_log_odds(Qx)
-            # -ln c for a right top answer, -ln(1 - c) for a wrong one, from the log-odds
-            loss[held] = np.where(tp == cols[held], np.logaddexp(0.0, -lo),
-                                  np.logaddexp(0.0, lo))
-    gain = loss_global - loss_top
-    se = paired_standard_error(loss_global, loss_top)
-    losses = {"global": float(loss_global.mean()), "top_label": float(loss_top.mean()),
-              "standard_error": se}
-    if not gain.mean() > se:
+        loss["global"][held] = binary_loss(Q[held], cols[held])
+        for key in [k for k in loss if k != "global"]:
+            kind, scale = key
+            column, with_u = kinds[kind]
+            maps = fit_top_label_maps(Q, cols, t, rest, fits, column, prior_scale=scale,
+                                      healthy_covariate=with_u)
+            if maps is None:
+                if kind == "pooled":
+                    return None, {}  # no answer of a mapped class to fit on
+                del loss[key]  # a fold without a healthy answer: no split
+                continue
+            loss[key][held] = binary_loss(apply_top_label(Q[held], t[held], maps, fits,
+                                                          column), cols[held])
+    order = ["global", *(key for kind in kinds for key in ((kind, v) for v in scales)
+                         if key in loss)]
+    chosen, _ = one_standard_error(loss, order)
+    best = min(order[1:], key=lambda k: float(np.mean(loss[k])))
+    record = chosen if chosen != "global" else best
+    losses = {"global": float(loss["global"].mean()), "top_label": float(loss[best].mean()),
+              "standard_error": paired_standard_error(loss["global"], loss[best]),
+              "prior_scale": record[1], "split": float(record[0] != "pooled"),
+              "healthy_covariate": float(record[0] == "split+u")}
+    losses.update({f"{k} {v:g}": float(loss[(k, v)].mean()) for k, v in order[1:]})
+    if chosen == "global":
         return None, losses
-    Q = calibrated(everyone)
-    top, ell, _ = top_label_log_odds(Q)
-    use = everyone[fits[top]]
-    w = fit_top_label(ell[use], t[use], top[use] == cols[use])
-    return {"weights": [float(v) for v in w], "cap": (use.size + 1.0) / (use.size + 2.0)}, losses
+    column, with_u = kinds[chosen[0]]
+    return fit_top_label_maps(calibrated(everyone), cols, t, everyone, fits, column,
+                              prior_scale=chosen[1], healthy_covariate=with_u), losses
 
 
 LOG_ZERO = math.log(1e-300)  # log confidence of a class a fold's diagnoser never saw
@@ -501,8 +635,9 @@ def cross_fit(trainer: Callable[[xr.Dataset], Any], train: xr.Dataset, *, n_fold
     col = {lb: i for i, lb in enumerate(labels)}
     L = np.full((len(truth), len(labels)), LOG_ZERO)
     dist = np.full(len(truth), np.nan)
-    # the top-label calibration's covariate of each case, from its fold's diagnoser
-    covariate = np.zeros(len(truth)) if getattr(final, "supports_top_label", False) else None
+    # the top-label calibration's covariate(s) of each case, from its fold's diagnoser
+    top_label = getattr(final, "supports_top_label", False)
+    covariate = None
     for k, held in enumerate(folds, start=1):
         rest = np.setdiff1d(np.arange(len(truth)), held)
         try:
@@ -517,8 +652,11 @@ def cross_fit(trainer: Callable[[xr.Dataset], Any], train: xr.Dataset, *, n_fold
             if lb in col:
                 L[held, col[lb]] = np.maximum(Lk[:, j], LOG_ZERO)
         named = [lab_k[j] for j in np.argmax(Lk, axis=1)]
-        if covariate is not None:
-            covariate[held] = sub.calibration_covariate(train.isel(case=held))
+        if top_label:
+            c_k = np.asarray(sub.calibration_covariate(train.isel(case=held)), float)
+            if covariate is None:
+                covariate = np.zeros((len(truth), *c_k.shape[1:]))
+            covariate[held] = c_k
         test = NoveltyTest().fit(F[rest], p[rest], v[rest], [truth[k] for k in rest])
         dist[held] = test.distance(F[held], p[held], v[held], named)
     rows = np.array([k for k, t in enumerate(truth) if t in col])
