@@ -363,14 +363,15 @@ def test_cross_fitted_calibration_holds_on_another_seed_family(cross_fitted, fam
     for name, (diag, _) in cross_fitted.items():
         s = score(diag, family_c, name, "family-c")
         # 110 cases of new conditions drawn from the training ranges with other seeds.
-        # Measured while writing the test: neural top-1 0.97, ECE 0.107 (sd 0.022, the ECE a
+        # Measured on this version: neural top-1 0.97, ECE 0.107 (sd 0.022, the ECE a
         # calibrated diagnoser shows on these bins by sampling alone 0.057); fuzzy top-1
-        # 0.84, ECE 0.109 (sd 0.029, null 0.072). A calibrated diagnoser's ECE exceeds
+        # 0.85, ECE 0.080 (sd 0.028, null 0.054; 0.109 before its top-label map). A
+        # calibrated diagnoser's ECE exceeds
         # null + 4 sd with a probability well below 1e-3; the temperature fitted on a
         # 70 % sub-network (the former method) gave ECE 0.18-0.44 on such sets
         assert s.ece <= s.ece_null + 4 * s.ece_sd
         assert s.ece < 0.2
-        # no wrong answer is confident (measured largest 0.55 neural, 0.70 fuzzy)
+        # no wrong answer is confident (measured largest 0.55 neural, 0.82 fuzzy)
         assert s.max_wrong_confidence <= 0.99
         # the distance test's threshold was set for 5 % false unknowns on new conditions;
         # binomial sd on 110 cases 2.1 %: at most 5 % + 3 sd (measured 0)
