@@ -366,9 +366,9 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         self.temperature = float(temperature)  # calibration, see railrig.diagnosis.calibrate
         # log-prior offset of the healthy class after the temperature (calibration)
         self.healthy_offset = 0.0
-        # top-label calibration (pattern inference): {"weights": w (4), "cap": c_max} of
-        # railrig.diagnosis.protocol.top_label_map, or None; and the held-fold log-losses
-        # of its choice
+        # top-label calibration (pattern inference): {"weights": w (4), "cap": c_max[,
+        # "healthy": the healthy answers' map]} of railrig.diagnosis.protocol.apply_top_label,
+        # or None; and the held-fold log-losses of its choice
         self.top_label: dict[str, Any] | None = None
         self.top_label_loss: dict[str, float] = {}
         self.feature_names: list[str] = []
@@ -402,29 +402,33 @@ class FuzzyDiagnoser(RecordingDiagnoser):
         return self._covariates(z, logit, sev)
 
     def _covariates(self, z: np.ndarray, logit: np.ndarray, sev: np.ndarray) -> np.ndarray:
-        return np.column_stack([self._severity_covariate(logit, sev),
-                                self._departure_covariate(z, logit)])
+        """``[t, u]`` of each case (:meth:`calibration_covariate`), both taken on the
+        best-scoring single-fault curve."""
+        n = len(self.rules)
+        if n == 0:
+            return np.zeros((logit.shape[0], 2))
+        best = np.argmax(logit[:, :n], axis=1)
+        return np.column_stack([self._severity_covariate(best, sev),
+                                self._departure_covariate(z, best)])
 
-    def _departure_covariate(self, z: np.ndarray, logit: np.ndarray) -> np.ndarray:
+    def _departure_covariate(self, z: np.ndarray, best: np.ndarray) -> np.ndarray:
         """``u``: the severity ``ŝ₀`` at the nearest point of the best-scoring single-fault
         curve extended to the healthy point (``z = 0`` at severity 0, the baseline), mapped
         from ``[0, s_lo]`` to ``[−1, 1]`` and clipped; how far the case has gone from healthy
-        towards that fault, the covariate of the healthy answers."""
+        towards that fault, the covariate of the healthy answers; ``best`` the column of the
+        best-scoring single fault of each case."""
         n = len(self.rules)
-        if n == 0:
-            return np.zeros(logit.shape[0])
         zs, C = self._coordinates(z)
-        best = np.argmax(logit[:, :n], axis=1)
         C0 = np.concatenate([np.zeros((n, 1, C.shape[2])), C], axis=1)
         _, s0 = _nearest_on_curves(zs, C0, np.array([1.0, *self.factors]))
         lo = 1.0 - max(self.factors)
         return np.clip(2.0 * s0[np.arange(best.size), best] / lo - 1.0, -1.0, 1.0)
 
-    def _severity_covariate(self, logit: np.ndarray, sev: np.ndarray) -> np.ndarray:
-        n = len(self.rules)
-        if n == 0 or len(self.factors) < 2:
-            return np.zeros(logit.shape[0])
-        best = np.argmax(logit[:, :n], axis=1)
+    def _severity_covariate(self, best: np.ndarray, sev: np.ndarray) -> np.ndarray:
+        """``t``: the severity estimate ``ŝ`` of the best-scoring single fault ``best``,
+        mapped from the curves' range ``[s_lo, s_hi]`` to ``[−1, 1]`` and clipped."""
+        if len(self.factors) < 2:
+            return np.zeros(best.size)
         s_hat = sev[np.arange(sev.shape[0]), best]
         lo, hi = 1.0 - max(self.factors), 1.0 - min(self.factors)
         return np.clip(2.0 * (s_hat - 0.5 * (lo + hi)) / (hi - lo), -1.0, 1.0)
@@ -1003,6 +1007,7 @@ def _trainer_chosen_by_cross_fitting(train: xr.Dataset, model: Model, inference:
         condition_folds,
         fit_temperature_offset,
         one_standard_error,
+        paired_standard_error,
     )
 
     def key(t: xr.Dataset) -> str:
@@ -1052,8 +1057,7 @@ def _trainer_chosen_by_cross_fitting(train: xr.Dataset, model: Model, inference:
     if len(metrics) == 2:
         # whitened only where better than diagonal by more than the paired standard error
         chosen, _ = one_standard_error(loss, metrics)
-        gain = loss[metrics[0]] - loss[metrics[1]]
-        se = float(np.std(gain, ddof=1) / np.sqrt(gain.size))
+        se = paired_standard_error(loss[metrics[0]], loss[metrics[1]])
     else:
         chosen, se = metrics[0], 0.0
     nll = {m: float(v.mean()) for m, v in loss.items()}

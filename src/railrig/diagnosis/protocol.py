@@ -237,20 +237,26 @@ def top_label_design(log_odds: np.ndarray, covariate: np.ndarray) -> np.ndarray:
     return np.column_stack([np.ones_like(ell), ell, t, t * ell])
 
 
+def _top_split(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(top, others, log-odds, ln(1 − c))`` of each row of ``Q`` (:func:`top_label_log_odds`;
+    ``others`` is ``Q`` with the top entry set to −∞)."""
+    from scipy.special import logsumexp
+
+    top = np.argmax(Q, axis=1)
+    rows = np.arange(Q.shape[0])
+    others = Q.copy()
+    others[rows, top] = -np.inf
+    rest = logsumexp(others, axis=1) if Q.shape[1] > 1 else np.full(Q.shape[0], -np.inf)
+    return top, others, Q[rows, top] - rest, rest
+
+
 def top_label_log_odds(log_confidence: np.ndarray) -> tuple[np.ndarray, np.ndarray,
                                                             np.ndarray]:
     """Per case of calibrated log confidences (rows normalised): the top column, the
     log-odds ``ln c − ln(1 − c)`` of the top confidence and ``ln(1 − c)`` (the log-sum-exp
     of the other columns, so that ``c`` near 1 loses no digits)."""
-    from scipy.special import logsumexp
-
-    Q = np.asarray(log_confidence, float)
-    rows = np.arange(Q.shape[0])
-    top = np.argmax(Q, axis=1)
-    others = Q.copy()
-    others[rows, top] = -np.inf
-    rest = logsumexp(others, axis=1) if Q.shape[1] > 1 else np.full(Q.shape[0], -np.inf)
-    return top, Q[rows, top] - rest, rest
+    top, _, ell, rest = _top_split(np.asarray(log_confidence, float))
+    return top, ell, rest
 
 
 def fit_top_label(log_odds: np.ndarray, covariate: np.ndarray, correct: np.ndarray, *,
@@ -324,15 +330,13 @@ def top_label_map(log_confidence: np.ndarray, covariate: np.ndarray, weights: np
         the other cases are returned as they are.
     """
     Q = np.asarray(log_confidence, float)
-    top, ell, rest = top_label_log_odds(Q)
+    top, others, ell, rest = _top_split(Q)
     finite = np.isfinite(ell)  # a case with one possible class keeps confidence 1
     if mapped is not None:
         finite &= np.asarray(mapped, bool)[top]
     e = np.where(finite, ell, 0.0)
     s = top_label_design(e, covariate) @ np.asarray(weights, float)
     rows = np.arange(Q.shape[0])
-    others = Q.copy()
-    others[rows, top] = -np.inf
     second = others.max(axis=1) if Q.shape[1] > 1 else np.full(Q.shape[0], -np.inf)
     low = second - np.where(finite, rest, 0.0)  # logit of p2 / (1 - c + p2)
     high = np.maximum(e, math.log(cap / (1.0 - cap)))
