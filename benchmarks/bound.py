@@ -251,8 +251,10 @@ def main() -> None:
     # time over geev's right vectors alone (plus the derived left ones)
     peer = med["python-control frequency_response"]
     print(f"  python-control / (geev right + derived left) {peer / med[GEEV_R]:.1f}x: the "
-          f"largest ratio any route with a complete eigendecomposition can reach here"
-          f"{' (python-control extrapolated)' if args.peer_frequencies else ''}")
+          f"largest ratio any route with a complete eigendecomposition of the whole system can "
+          f"reach here{' (python-control extrapolated)' if args.peer_frequencies else ''}"
+          + (f"; the automatic route solved independent parts instead ({frf.attrs['parts']})"
+             if "parts" in frf.attrs else ""))
     print_stage_split(lambda: frequency_response(sys_, f), args.repeat)
     if args.quick:
         print(f"  load average {os.getloadavg()[0]:.1f} at the end")

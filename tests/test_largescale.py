@@ -184,10 +184,13 @@ def test_simulate_error_estimate_covers_the_true_truncation_error(n_modes, pulse
 
 
 def test_route_choice_is_reported_and_follows_the_structure():
-    chain = railrig.state_space(_chain(150, np.random.default_rng(5), "displacement"))
+    # the chain's lateral and vertical halves are independent parts of 600 states each
+    # (railrig.equations.decoupling); at that size a banded LU per frequency (half-bandwidth a
+    # few entries) is an order of magnitude below the eigendecomposition (~0.2 s)
+    chain = railrig.state_space(_chain(300, np.random.default_rng(5), "displacement"))
     f = np.linspace(0.1, 50.0, 400)
     out = frequency_response(chain, f)
-    assert out.method == "banded"            # a chain: half-bandwidth a few entries
+    assert out.method == "banded"
     assert "cheapest" in out.attrs["route_reason"]
     assert "banded" in out.attrs["route_estimates"]
     ref = frequency_response(chain, f[::40], method="direct").values

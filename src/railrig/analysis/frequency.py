@@ -51,7 +51,11 @@ frequencies and channels; the banded and SuperLU routes timed at three grid freq
 their estimate comes close to the dense routes) and
 runs the cheapest; when the modal route's accuracy condition fails (the split leaves
 ``κ_k > 1e4``) the Schur route runs instead.  The result says which route ran and why:
-``attrs["method"]``, ``attrs["route_reason"]``, ``attrs["route_estimates"]``.
+``attrs["method"]``, ``attrs["route_reason"]``, ``attrs["route_estimates"]``.  Before the
+choice, a system whose states fall into independent parts (no entry of A between them,
+:mod:`railrig.equations.decoupling`) is solved part by part, ``H = Σ_i C_i (sI − A_i)⁻¹ B_i +
+D + s D1``, each part by its own cheapest route, and the parts that no input reaches or no
+output sees are left out (they add exactly zero); ``attrs["parts"]`` lists the parts solved.
 """
 
 from __future__ import annotations
@@ -73,6 +77,7 @@ from ..equations.companion import (
     eig_packed,
     expand_packed,
 )
+from ..equations.decoupling import Parts, independent_parts, part_system
 from ..equations.sparsity import sparse_copy
 from ..equations.statespace import StateSpace, as_system
 from ..errors import AnalysisError, InputError, check_labels
@@ -1699,8 +1704,8 @@ def _h_direct(sys_: StateSpace, s: np.ndarray) -> np.ndarray:
 DERIVE_LEFT_VECTORS = True
 
 
-def modal_form(sys_: StateSpace, derive_left: bool | None = None, sparse_a=None
-               ) -> tuple[ModalForm, StateSpace]:
+def modal_form(sys_: StateSpace, derive_left: bool | None = None, sparse_a=None,
+               companion: CompanionForm | None = None) -> tuple[ModalForm, StateSpace]:
     """The :class:`ModalForm` of the balanced ``sys_`` (gebal's scale, see
     :mod:`railrig.analysis.numerics`), and that balanced system.  With ``derive_left``
     (default ``DERIVE_LEFT_VECTORS``) and ``sys_.A`` the plain companion form of the model's
@@ -1708,14 +1713,19 @@ def modal_form(sys_: StateSpace, derive_left: bool | None = None, sparse_a=None
     right eigenvectors only and the left ones are derived from them; otherwise geev computes
     both sets.  ``sparse_a``: a CSR copy of ``sys_.A`` when the caller has one
     (:func:`railrig.equations.sparsity.sparse_copy`; made here otherwise), for the checks of
-    the companion form and the products with A."""
+    the companion form and the products with A.  ``companion``: the companion form of
+    ``sys_.A`` when the caller knows it (an independent part of a larger system, which carries
+    no mechanics of its own: :meth:`CompanionForm.part`); it is then not checked again."""
     if not np.all(np.isfinite(sys_.A)):
         raise AnalysisError(f"system '{sys_.name}': A has non-finite entries")
     scale = _balancing_scale(sys_.A)
     bal = _balanced(sys_, scale)
     S = sparse_copy(sys_.A) if sparse_a is None else sparse_a
     derive = DERIVE_LEFT_VECTORS if derive_left is None else derive_left
-    companion = companion_form(sys_, S) if derive else None
+    if not derive:
+        companion = None
+    elif companion is None:
+        companion = companion_form(sys_, S)
     if companion is not None:
         companion = companion.with_scale(scale)
     Sb = None
@@ -1729,8 +1739,9 @@ def modal_form(sys_: StateSpace, derive_left: bool | None = None, sparse_a=None
 
 
 def _modal_or_schur(sys_: StateSpace, s: np.ndarray, info: dict,
-                    sparse_a=None) -> tuple[np.ndarray, str]:
-    form, bal = modal_form(sys_, sparse_a=sparse_a)
+                    sparse_a=None, companion: CompanionForm | None = None
+                    ) -> tuple[np.ndarray, str]:
+    form, bal = modal_form(sys_, sparse_a=sparse_a, companion=companion)
     if form.ok:
         h, refined = form.evaluate_auto(s)
         if refined:
@@ -1740,6 +1751,54 @@ def _modal_or_schur(sys_: StateSpace, s: np.ndarray, info: dict,
     info["route_reason"] += (f"; the modal split failed ({form.q} eigenvalues with condition "
                              f"> {EIGEN_CONDITION_LIMIT:g}), so the Schur route ran")
     return _h_schur(bal, s), "schur"
+
+
+def _auto_route(sys_: StateSpace, s: np.ndarray, info: dict, S,
+                companion: CompanionForm | None = None) -> tuple[np.ndarray, str]:
+    """H (F, p, m) of the whole ``sys_`` by the route :func:`route_costs` picks; the reason
+    and the estimates go into ``info``.  ``S``: the CSR copy of ``sys_.A`` (or ``None``);
+    ``companion``: its companion form when known (see :func:`modal_form`)."""
+    choice = route_costs(sys_, len(s), s=s, sparse_a=S)
+    info["route_reason"] = choice.reason
+    info["route_estimates"] = choice.describe()
+    if choice.method == "modal":
+        return _modal_or_schur(sys_, s, info, S, companion)
+    if choice.method == "schur":
+        return _h_schur(_balanced(sys_), s), "schur"
+    if choice.method == "banded":
+        return _h_banded(sys_, s, sparse_a=S), "banded"
+    return _h_superlu(sys_, s, S), "sparse"
+
+
+def _auto_by_parts(sys_: StateSpace, s: np.ndarray, info: dict, S, parts: Parts
+                   ) -> tuple[np.ndarray, str]:
+    """H (F, p, m) as the sum of the independent parts' responses, each part by the route
+    :func:`route_costs` picks for it (:mod:`railrig.equations.decoupling`: exact, and the
+    parts that carry no response are left out).  ``info`` gets the parts and, per part, its
+    route, reason and estimates; the method is the parts' common route (``"modal+refined"``
+    when some modal parts were refined and others not), else ``"mixed"``."""
+    F, p, m = len(s), sys_.C.shape[0], sys_.B.shape[1]
+    h = np.zeros((F, p, m), dtype=complex)
+    whole = companion_form(sys_, S) if DERIVE_LEFT_VECTORS else None
+    used, reasons, estimates = [], [], []
+    for k, idx in enumerate(parts.active):
+        part = part_system(sys_, idx)
+        sub = {}
+        hk, route = _auto_route(part, s, sub, None if S is None else S[idx][:, idx],
+                                None if whole is None else whole.part(idx))
+        h += hk
+        used.append(route)
+        reasons.append(f"part {k + 1} ({len(idx)} states): {route}, {sub['route_reason']}")
+        estimates.append(f"part {k + 1}: {sub['route_estimates']}")
+    info["route_reason"] = "; ".join([parts.describe(), *reasons])
+    info["route_estimates"] = "; ".join(estimates) or "none (no part carries a response)"
+    info["parts"] = ", ".join(f"{len(idx)} states: {route}"
+                              for idx, route in zip(parts.active, used, strict=True)) or "none"
+    if not used:
+        return h, "direct"
+    if len(set(used)) == 1:
+        return h, used[0]
+    return h, "modal+refined" if all(r.startswith("modal") for r in used) else "mixed"
 
 
 def _evaluate(sys_: StateSpace, s: np.ndarray, method: str) -> tuple[np.ndarray, str, dict]:
@@ -1755,21 +1814,14 @@ def _evaluate(sys_: StateSpace, s: np.ndarray, method: str) -> tuple[np.ndarray,
         used = "direct"
         info["route_reason"] = "no states or no channels: H = D + s D1"
     elif method == "auto":
-        # one CSR copy of A for the route choice, the companion-form check and the products
-        # with A (each made its own: 4–5 ms apiece at 1 000 states, measured)
+        # one CSR copy of A for the parts, the route choice, the companion-form check and the
+        # products with A (each made its own: 4–5 ms apiece at 1 000 states, measured)
         S = sparse_copy(sys_.A)
-        choice = route_costs(sys_, len(s), s=s, sparse_a=S)
-        info["route_reason"] = choice.reason
-        info["route_estimates"] = choice.describe()
-        if choice.method in ("modal", "schur"):
-            if choice.method == "modal":
-                h, used = _modal_or_schur(sys_, s, info, S)
-            else:
-                h, used = _h_schur(_balanced(sys_), s), "schur"
-        elif choice.method == "banded":
-            h, used = _h_banded(sys_, s, sparse_a=S), "banded"
+        parts = independent_parts(sys_.A, sys_.B, sys_.C, S)
+        if parts.split:
+            h, used = _auto_by_parts(sys_, s, info, S, parts)
         else:
-            h, used = _h_superlu(sys_, s, S), "sparse"
+            h, used = _auto_route(sys_, s, info, S)
     elif method == "modal":
         form, bal = modal_form(sys_)
         h, used = _h_modal(bal, s, form), "modal"

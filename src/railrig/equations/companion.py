@@ -86,6 +86,29 @@ class CompanionForm:
         """The same form for the vectors of ``S⁻¹ A S`` with ``S = diag(scale)``."""
         return CompanionForm(self.mass, self.damping, np.asarray(scale, dtype=float))
 
+    def part(self, states: np.ndarray) -> CompanionForm | None:
+        """The form of the diagonal block of ``A`` on the sorted state indices ``states`` (an
+        independent part, :mod:`railrig.equations.decoupling`), or ``None`` when that block is
+        not the companion form of the restricted M and C.
+
+        The block is the companion form of ``M_pp``, ``C_pp`` (and ``K_pp``) when the part
+        holds the position and the velocity state of each of its coordinates ``p`` (positions
+        first, in the same order) and neither M nor C has an entry between ``p`` and the other
+        coordinates: then ``K = −M A₂₁`` has none either (A has none between the parts), and
+        ``A_pp = [[0, I], [−M_pp⁻¹K_pp, −M_pp⁻¹C_pp]]`` because the inverse of a
+        block-diagonal M is block diagonal."""
+        n = self.n
+        idx = np.asarray(states, dtype=int)
+        dofs = idx[idx < n]
+        if not np.array_equal(idx[idx >= n] - n, dofs) or not len(dofs):
+            return None
+        rest = np.setdiff1d(np.arange(n), dofs)
+        for X in (self.mass, self.damping):
+            if len(rest) and X[dofs][:, rest].nnz:
+                return None
+        return CompanionForm(self.mass[dofs][:, dofs].tocsr(), self.damping[dofs][:, dofs].tocsr(),
+                             self.scale[idx])
+
     def left_vectors(self, wi: np.ndarray, vr: np.ndarray) -> np.ndarray:
         """Unit-norm left eigenvectors of ``A_b = S⁻¹ A S`` (``u_kᴴ A_b = λ_k u_kᴴ``) in
         LAPACK geev's real packing (as its ``VL``), from its packed right vectors ``vr``

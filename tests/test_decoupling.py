@@ -1,0 +1,253 @@
+"""Independent parts of a state matrix (railrig.equations.decoupling) and the frequency
+response solved by parts.
+
+References outside the code under test: the closed-form receptance of a single-DOF
+oscillator, ``1/(m s² + c s + k)`` (Inman, Engineering Vibration, 4th ed., Pearson 2014,
+§2.1), dense LU solves of ``(sI − A) X = B`` (numpy), LAPACK geev's own left eigenvectors
+(scipy.linalg.lapack), and scipy's connected components for the expected partition.
+
+Tolerances: the frequency-response route is built to 3e-10 of each output's largest |H|
+(``REFINE_TOL``) against the 1e-9 goal, so answers are compared with independent routes at
+1e-9 of each output's largest |H|; where two computations make exactly the same floating-point
+operations they are compared bit for bit.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import pathlib
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+import railrig
+from railrig.analysis.frequency import frequency_response
+from railrig.equations.companion import companion_form
+from railrig.equations.decoupling import MIN_PART_STATES, independent_parts, part_system
+from railrig.equations.statespace import StateSpace
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+EPS = np.finfo(float).eps
+
+
+def _benchmark_models():
+    spec = importlib.util.spec_from_file_location("bench_models", ROOT / "benchmarks"
+                                                  / "models.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _dense(sys_: StateSpace, f: np.ndarray) -> np.ndarray:
+    """(p, m, F) by one dense LU solve per frequency, plus D."""
+    eye = np.eye(sys_.n_states)
+    return np.stack([sys_.C @ np.linalg.solve(2j * np.pi * fk * eye - sys_.A, sys_.B) + sys_.D
+                     for fk in f], axis=-1)
+
+
+def _row_error(h: np.ndarray, ref: np.ndarray) -> float:
+    """Largest error per output relative to its largest |H| in ``ref`` (zero rows: absolute)."""
+    scale = np.abs(ref).max(axis=(1, 2), keepdims=True)
+    scale[scale == 0] = 1.0
+    return float(np.max(np.abs(h - ref) / scale))
+
+
+def _random_block(rng: np.random.Generator, n: int) -> np.ndarray:
+    """A dense, stable, non-normal n × n block (one part: every state coupled)."""
+    X = rng.standard_normal((n, n))
+    return X - (np.abs(np.linalg.eigvals(X)).max() + 1.0) * np.eye(n)
+
+
+def _system(blocks, inputs, outputs, rng, perm=True) -> tuple[StateSpace, list[np.ndarray]]:
+    """A block-diagonal system of the given blocks with the states shuffled; ``inputs`` /
+    ``outputs``: per block, whether B / C have entries there.  Returns the system and the
+    sorted state indices of each block after the shuffle."""
+    n = sum(len(b) for b in blocks)
+    A = sla.block_diag(*blocks)
+    m, p = 3, 4
+    B = rng.standard_normal((n, m))
+    C = rng.standard_normal((p, n))
+    start = 0
+    for blk, has_in, has_out in zip(blocks, inputs, outputs, strict=True):
+        rows = slice(start, start + len(blk))
+        if not has_in:
+            B[rows] = 0.0
+        if not has_out:
+            C[:, rows] = 0.0
+        start += len(blk)
+    order = rng.permutation(n) if perm else np.arange(n)   # new state k is old state order[k]
+    where = np.argsort(order)                                # old state j is new state where[j]
+    A, B, C = A[np.ix_(order, order)], B[order], C[:, order]
+    states = tuple(f"x{k}" for k in range(n))
+    sys_ = StateSpace(A, B, C, np.zeros((p, m)), states, ("u0", "u1", "u2"),
+                      ("y0", "y1", "y2", "y3"))
+    sets, start = [], 0
+    for blk in blocks:
+        sets.append(np.sort(where[start:start + len(blk)]))
+        start += len(blk)
+    return sys_, sets
+
+
+def test_parts_of_a_shuffled_block_diagonal_system():
+    """Three blocks with their states shuffled: the parts are exactly the blocks that carry a
+    response (reached and seen), largest first; the block no input reaches is idle."""
+    rng = np.random.default_rng(1)
+    blocks = [_random_block(rng, 40), _random_block(rng, 34), _random_block(rng, 10)]
+    sys_, sets = _system(blocks, [True, True, False], [True, True, True], rng)
+    parts = independent_parts(sys_.A, sys_.B, sys_.C)
+    assert parts.components == 3 and parts.split
+    assert [p.tolist() for p in parts.active] == [sets[0].tolist(), sets[1].tolist()]
+    assert parts.idle_states == 10
+    # a block no output sees is idle as well
+    sys2, sets2 = _system(blocks, [True, True, True], [True, False, True], rng)
+    parts2 = independent_parts(sys2.A, sys2.B, sys2.C)
+    assert [p.tolist() for p in parts2.active] == [sets2[0].tolist(), sets2[2].tolist()]
+    assert parts2.idle_states == 34
+
+
+def test_one_coupled_block_is_not_split():
+    rng = np.random.default_rng(2)
+    sys_, _ = _system([_random_block(rng, 50)], [True], [True], rng)
+    parts = independent_parts(sys_.A, sys_.B, sys_.C)
+    assert parts.components == 1 and not parts.split
+    frf = frequency_response(sys_, np.linspace(0.1, 2.0, 50))
+    assert "parts" not in frf.attrs and "independent parts" not in frf.attrs["route_reason"]
+
+
+def test_frequency_response_by_parts_against_dense_solves():
+    """The response by parts against dense LU solves of the whole shuffled system, and the
+    idle block does not enter at all: changing its entries leaves the answer bit for bit."""
+    rng = np.random.default_rng(3)
+    blocks = [_random_block(rng, 40), _random_block(rng, 34), _random_block(rng, 10)]
+    sys_, sets = _system(blocks, [True, True, False], [True, True, True], rng)
+    f = np.linspace(0.01, 3.0, 300)
+    frf = frequency_response(sys_, f)
+    assert "independent parts" in frf.attrs["route_reason"]
+    assert frf.attrs["parts"].startswith("40 states: ")
+    sub = np.arange(0, len(f), 30)
+    assert _row_error(frf.values[:, :, sub], _dense(sys_, f[sub])) < 1e-9
+    idle = np.setdiff1d(np.arange(sys_.n_states), np.concatenate(sets[:2]))
+    A2 = sys_.A.copy()
+    A2[np.ix_(idle, idle)] *= 3.0
+    other = StateSpace(A2, sys_.B, sys_.C, sys_.D, sys_.states, sys_.inputs, sys_.outputs)
+    assert np.array_equal(frequency_response(other, f).values, frf.values)
+    # the answer does not depend on the order of the states (to the route's accuracy)
+    again, _ = _system(blocks, [True, True, False], [True, True, True],
+                       np.random.default_rng(4))
+    # the same blocks, B and C drawn afresh: compare each against its own dense solves
+    assert _row_error(frequency_response(again, f).values[:, :, sub], _dense(again, f[sub])) \
+        < 1e-9
+
+
+def test_part_responses_add_up_exactly():
+    """H is the plain sum of the parts' responses, each part solved as a system of its own
+    (the same operations: bit for bit), plus D once."""
+    rng = np.random.default_rng(5)
+    blocks = [_random_block(rng, 40), _random_block(rng, 36)]
+    sys_, sets = _system(blocks, [True, True], [True, True], rng)
+    D = rng.standard_normal((4, 3))
+    sys_ = StateSpace(sys_.A, sys_.B, sys_.C, D, sys_.states, sys_.inputs, sys_.outputs)
+    f = np.linspace(0.05, 2.0, 120)
+    whole = frequency_response(sys_, f).values
+    total = np.zeros_like(whole)
+    for idx in sets:
+        total += frequency_response(part_system(sys_, idx), f).values
+    assert np.array_equal(whole, total + D[:, :, None])
+
+
+def test_uncoupled_oscillators_against_the_closed_form():
+    """Forty uncoupled single-DOF oscillators, each driven and observed alone: 40 components of
+    2 states, merged into groups of at least MIN_PART_STATES states, and every channel against
+    the closed-form receptance 1/(m s² + c s + k); the off-diagonal channels are zero to the
+    route's accuracy (exactly zero between groups, rounding noise inside a group, whose modes
+    share one modal sum)."""
+    rng = np.random.default_rng(6)
+    k_ = 40
+    m = rng.uniform(1.0, 10.0, k_)
+    k = rng.uniform(1e3, 1e5, k_)
+    c = 2 * 0.02 * np.sqrt(k * m) * rng.uniform(0.5, 2.0, k_)
+    n = 2 * k_
+    A = np.zeros((n, n))
+    B = np.zeros((n, k_))
+    C = np.zeros((k_, n))
+    for i in range(k_):
+        A[i, k_ + i] = 1.0
+        A[k_ + i, i] = -k[i] / m[i]
+        A[k_ + i, k_ + i] = -c[i] / m[i]
+        B[k_ + i, i] = 1.0 / m[i]
+        C[i, i] = 1.0
+    sys_ = StateSpace(A, B, C, np.zeros((k_, k_)), tuple(f"x{j}" for j in range(n)),
+                      tuple(f"F{i}" for i in range(k_)), tuple(f"z{i}" for i in range(k_)))
+    parts = independent_parts(A, B, C)
+    assert parts.components == k_
+    sizes = [len(p) for p in parts.active]
+    assert sum(sizes) == n and all(s_ >= MIN_PART_STATES for s_ in sizes)
+    f = np.geomspace(0.1, 100.0, 400)
+    s = 2j * np.pi * f
+    frf = frequency_response(sys_, f).values
+    exact = 1.0 / (m[:, None] * s[None] ** 2 + c[:, None] * s[None] + k[:, None])   # (k_, F)
+    diag = frf[np.arange(k_), np.arange(k_)]
+    assert np.max(np.abs(diag - exact) / np.abs(exact).max(axis=1, keepdims=True)) < 1e-9
+    off = frf.copy()
+    off[np.arange(k_), np.arange(k_)] = 0.0
+    assert np.max(np.abs(off)) < 1e-9 * np.abs(exact).max()
+    group = {j: g for g, idx in enumerate(parts.active) for j in idx if j < k_}
+    across = np.array([[group[i] != group[j] for j in range(k_)] for i in range(k_)])
+    assert not np.any(off[across])
+
+
+@pytest.fixture(scope="module")
+def train():
+    """Two identical flexible coaches (benchmarks/models.py): their vertical and lateral halves
+    are independent parts, and the vertical forces reach only the vertical one."""
+    return railrig.state_space(_benchmark_models().train_model(2, 5))
+
+
+def test_train_halves(train):
+    parts = independent_parts(train.A, train.B, train.C)
+    assert parts.components == 2
+    assert len(parts.active) == 1 and parts.idle_states == train.n_states // 2
+    f = np.linspace(0.1, 60.0, 400)
+    frf = frequency_response(train, f)
+    sub = np.arange(0, len(f), 40)
+    ref = _dense(train, f[sub])
+    assert _row_error(frf.values[:, :, sub], ref) < 1e-9
+    # the outputs of the idle half (lateral accelerations) are exactly zero, as in the
+    # dense solve
+    lateral = [i for i, o in enumerate(train.outputs) if o.endswith("_y")]
+    assert lateral and not np.any(frf.values[lateral]) and not np.any(ref[lateral])
+
+
+def test_companion_form_of_a_part(train):
+    """The companion form restricted to the active half gives left eigenvectors of the half's
+    state matrix: they agree with LAPACK geev's own left vectors of that block (up to a unit
+    phase) to the first-order bound of tests/test_companion.py, taken here as 1e-6 for the
+    well-separated modes (κ ≤ 1e3); and restriction is refused where it does not hold."""
+    whole = companion_form(train)
+    assert whole is not None
+    idx = independent_parts(train.A, train.B, train.C).active[0]
+    form = whole.part(idx)
+    assert form is not None and form.n == len(idx) // 2
+    A = np.asarray(train.A)[np.ix_(idx, idx)]
+    geev = sla.get_lapack_funcs("geev", (A,))
+    wr, wi, vl, vr, info = geev(A, compute_vl=1, compute_vr=1)
+    assert info == 0
+    derived = form.left_vectors(wi, vr)
+    # residual of the derived left vectors, ‖uᴴA − λuᴴ‖ per real eigenvalue and per pair
+    lam = wr + 1j * wi
+    for k in np.flatnonzero(wi >= 0)[:40]:
+        u = derived[:, k] + (1j * derived[:, k + 1] if wi[k] > 0 else 0.0)
+        res = np.linalg.norm(u.conj() @ A - lam[k] * u.conj()) / np.linalg.norm(u)
+        ref = np.linalg.norm(vl[:, k] + (1j * vl[:, k + 1] if wi[k] > 0 else 0.0))
+        # geev's backward error is n eps ‖A‖; the derived vectors carry the right
+        # residual times the symmetriser, ≤ 1e4 of it here (tonnes against kg m²)
+        assert res <= 1e4 * len(A) * EPS * np.linalg.norm(A) * max(ref, 1.0)
+    # a part that holds a position without its velocity is not a companion form
+    assert whole.part(np.array([0, 1, whole.n])) is None
+    # a split of the coordinates across which the damping matrix couples is refused (a
+    # damper joins two bodies): one coordinate alone, with its position and velocity
+    D = whole.damping.toarray()
+    np.fill_diagonal(D, 0.0)
+    i = int(np.flatnonzero(np.any(D != 0, axis=1))[0])
+    assert whole.part(np.array([i, whole.n + i])) is None
