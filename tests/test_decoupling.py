@@ -22,6 +22,7 @@ import pytest
 import scipy.linalg as sla
 
 import railrig
+from railrig.analysis import frequency as fr
 from railrig.analysis.frequency import frequency_response
 from railrig.equations.companion import companion_form
 from railrig.equations.decoupling import MIN_PART_STATES, independent_parts, part_system
@@ -37,6 +38,13 @@ def _benchmark_models():
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+@pytest.fixture
+def split_always(monkeypatch):
+    """Solve by parts whatever the saving (the small test systems would be solved whole: a
+    part's fixed cost exceeds the eigendecomposition it saves, see ``fr._parts_pay``)."""
+    monkeypatch.setattr(fr, "PART_OVERHEAD_S", 0.0)
 
 
 def _dense(sys_: StateSpace, f: np.ndarray) -> np.ndarray:
@@ -115,7 +123,7 @@ def test_one_coupled_block_is_not_split():
     assert "parts" not in frf.attrs and "independent parts" not in frf.attrs["route_reason"]
 
 
-def test_frequency_response_by_parts_against_dense_solves():
+def test_frequency_response_by_parts_against_dense_solves(split_always):
     """The response by parts against dense LU solves of the whole shuffled system, and the
     idle block does not enter at all: changing its entries leaves the answer bit for bit."""
     rng = np.random.default_rng(3)
@@ -140,7 +148,20 @@ def test_frequency_response_by_parts_against_dense_solves():
         < 1e-9
 
 
-def test_part_responses_add_up_exactly():
+def test_no_part_carries_a_response(split_always):
+    """The inputs reach one block and the outputs see the other: H is D exactly."""
+    rng = np.random.default_rng(7)
+    sys_, _ = _system([_random_block(rng, 36), _random_block(rng, 36)], [True, False],
+                      [False, True], rng)
+    D = rng.standard_normal((4, 3))
+    sys_ = StateSpace(sys_.A, sys_.B, sys_.C, D, sys_.states, sys_.inputs, sys_.outputs)
+    frf = frequency_response(sys_, [0.5, 1.0, 2.0])
+    assert frf.method == "direct" and "H = D + s D1" in frf.attrs["route_reason"]
+    assert np.array_equal(frf.values, np.broadcast_to(D[:, :, None], frf.values.shape))
+    assert _row_error(frf.values, _dense(sys_, np.array([0.5, 1.0, 2.0]))) < 1e-12
+
+
+def test_part_responses_add_up_exactly(split_always):
     """H is the plain sum of the parts' responses, each part solved as a system of its own
     (the same operations: bit for bit), plus D once."""
     rng = np.random.default_rng(5)
@@ -156,7 +177,7 @@ def test_part_responses_add_up_exactly():
     assert np.array_equal(whole, total + D[:, :, None])
 
 
-def test_uncoupled_oscillators_against_the_closed_form():
+def test_uncoupled_oscillators_against_the_closed_form(split_always):
     """Forty uncoupled single-DOF oscillators, each driven and observed alone: 40 components of
     2 states, merged into groups of at least MIN_PART_STATES states, and every channel against
     the closed-form receptance 1/(m s² + c s + k); the off-diagonal channels are zero to the
@@ -202,6 +223,27 @@ def train():
     """Two identical flexible coaches (benchmarks/models.py): their vertical and lateral halves
     are independent parts, and the vertical forces reach only the vertical one."""
     return railrig.state_space(_benchmark_models().train_model(2, 5))
+
+
+def test_split_only_where_it_pays():
+    """Two coupled halves of 42 states (the coach on its stand) are solved whole: the split
+    would save ~0.3 ms of eigendecomposition against ~10 ms of a second route's fixed cost;
+    leaving states out always pays; the 1 020-state train is split."""
+    coach = railrig.state_space(railrig.load_model("coach-on-stand"))
+    parts = independent_parts(coach.A, coach.B, coach.C)
+    assert [len(p) for p in parts.active] == [42, 42]
+    assert not fr._parts_pay(parts)
+    frf = frequency_response(coach, np.linspace(0.1, 20.0, 50))
+    assert "parts" not in frf.attrs
+    rng = np.random.default_rng(8)
+    sys_, _ = _system([_random_block(rng, 12), _random_block(rng, 10)], [True, False],
+                      [True, True], rng)
+    assert fr._parts_pay(independent_parts(sys_.A, sys_.B, sys_.C))
+    big = _benchmark_models().train_model(5, 11)
+    big_sys = railrig.state_space(big)
+    # both halves driven and seen
+    two = independent_parts(big_sys.A, np.ones_like(big_sys.B), np.ones_like(big_sys.C))
+    assert len(two.active) == 2 and fr._parts_pay(two)
 
 
 def test_train_halves(train):

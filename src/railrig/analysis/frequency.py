@@ -1293,6 +1293,11 @@ SCHUR_FLOPS = 200.0
 SCHUR_STEP_FLOPS = 400.0
 BAND_STEP_FLOPS = 40.0
 SPARSE_STEP_FLOPS = 40.0
+#: Fixed cost of solving one more independent part (its route choice, balancing, checks and
+#: probes), s: the coach on its stand (84 states, two parts of 42) took 30 ms by parts against
+#: 20 ms whole at 2 000 frequencies (best of 7, one thread), so below ~10 ms of saved
+#: eigendecomposition a split does not pay
+PART_OVERHEAD_S = 0.01
 #: Fixed Python cost per frequency of the per-frequency routes (banded, sparse), s.
 STEP_OVERHEAD_S = 5.0e-6
 SPLU_OVERHEAD_S = 1.0e-4
@@ -1770,6 +1775,18 @@ def _auto_route(sys_: StateSpace, s: np.ndarray, info: dict, S,
     return _h_superlu(sys_, s, S), "sparse"
 
 
+def _parts_pay(parts: Parts) -> bool:
+    """Whether solving by parts is estimated to be cheaper than solving the whole system:
+    always when it solves no more parts than one (it only leaves states out), else when the
+    eigendecomposition it saves, ``EIG_FLOPS (n³ − Σ nᵢ³)`` at :func:`gemm_rate`, exceeds
+    ``PART_OVERHEAD_S`` per part beyond the first."""
+    extra = len(parts.active) - 1
+    if extra <= 0:
+        return True
+    saved = EIG_FLOPS * (parts.n_states ** 3 - sum(len(p) ** 3 for p in parts.active))
+    return saved / gemm_rate() > PART_OVERHEAD_S * extra
+
+
 def _auto_by_parts(sys_: StateSpace, s: np.ndarray, info: dict, S, parts: Parts
                    ) -> tuple[np.ndarray, str]:
     """H (F, p, m) as the sum of the independent parts' responses, each part by the route
@@ -1818,7 +1835,7 @@ def _evaluate(sys_: StateSpace, s: np.ndarray, method: str) -> tuple[np.ndarray,
         # products with A (each made its own: 4–5 ms apiece at 1 000 states, measured)
         S = sparse_copy(sys_.A)
         parts = independent_parts(sys_.A, sys_.B, sys_.C, S)
-        if parts.split:
+        if parts.split and _parts_pay(parts):
             h, used = _auto_by_parts(sys_, s, info, S, parts)
         else:
             h, used = _auto_route(sys_, s, info, S)

@@ -72,7 +72,10 @@ class Parts:
 
     def describe(self) -> str:
         """One line: the parts' sizes and the states that carry no response."""
-        sizes = " + ".join(str(len(p)) for p in self.active) or "none"
+        if not self.active:
+            return (f"{self.components} independent parts of A ({self.n_states} states), none "
+                    "both reached by an input and seen by an output: H = D + s D1")
+        sizes = " + ".join(str(len(p)) for p in self.active)
         text = (f"{self.components} independent parts of A ({self.n_states} states); solved "
                 f"by parts of {sizes} states")
         if self.idle_states:
