@@ -26,7 +26,7 @@ PORTABILITY_TESTS ?= tests/test_spectrum.py tests/test_modal.py tests/test_assem
 	tests/test_track.py tests/test_steppedsine.py tests/test_randomtest.py tests/test_running.py \
 	tests/test_largescale.py tests/test_oma.py tests/test_correlation.py tests/test_twist.py \
 	tests/test_rotation.py tests/test_replication.py tests/test_companion.py \
-	tests/test_frequency_scale.py tests/test_numerics.py
+	tests/test_frequency_scale.py tests/test_numerics.py tests/test_decoupling.py
 
 .PHONY: demo test venv lint bench clean system-deps lock test-latest portability docs-check docs-check-fast
 
