@@ -43,7 +43,7 @@ def _benchmark_models():
 @pytest.fixture
 def split_always(monkeypatch):
     """Solve by parts whatever the saving (the small test systems would be solved whole: a
-    part's fixed cost exceeds the eigendecomposition it saves, see ``fr._parts_pay``)."""
+    part's fixed cost exceeds the eigendecomposition it saves, see ``fr.parts_pay``)."""
     monkeypatch.setattr(fr, "PART_OVERHEAD_S", 0.0)
 
 
@@ -232,18 +232,18 @@ def test_split_only_where_it_pays():
     coach = railrig.state_space(railrig.load_model("coach-on-stand"))
     parts = independent_parts(coach.A, coach.B, coach.C)
     assert [len(p) for p in parts.active] == [42, 42]
-    assert not fr._parts_pay(parts)
+    assert not fr.parts_pay(parts)
     frf = frequency_response(coach, np.linspace(0.1, 20.0, 50))
     assert "parts" not in frf.attrs
     rng = np.random.default_rng(8)
     sys_, _ = _system([_random_block(rng, 12), _random_block(rng, 10)], [True, False],
                       [True, True], rng)
-    assert fr._parts_pay(independent_parts(sys_.A, sys_.B, sys_.C))
+    assert fr.parts_pay(independent_parts(sys_.A, sys_.B, sys_.C))
     big = _benchmark_models().train_model(5, 11)
     big_sys = railrig.state_space(big)
     # both halves driven and seen
     two = independent_parts(big_sys.A, np.ones_like(big_sys.B), np.ones_like(big_sys.C))
-    assert len(two.active) == 2 and fr._parts_pay(two)
+    assert len(two.active) == 2 and fr.parts_pay(two)
 
 
 def test_train_halves(train):
@@ -293,3 +293,44 @@ def test_companion_form_of_a_part(train):
     np.fill_diagonal(D, 0.0)
     i = int(np.flatnonzero(np.any(D != 0, axis=1))[0])
     assert whole.part(np.array([i, whole.n + i])) is None
+
+
+def test_modal_analysis_by_parts(monkeypatch):
+    """The modal analysis of a train of three identical coaches (324 states, two independent
+    halves) by parts against the whole-system eigendecomposition: the same eigenvalues
+    (matched one to one, to 1e-9 of their modulus: both are backward-stable decompositions of
+    the same matrix, κ ≤ 1e4 here), the same zero eigenvalues and rigid-body count, and the
+    same kinetic-energy shares per body (to 1e-6) for the modes whose eigenvalue is separated
+    from every other by more than 1e-4 of its modulus: a unit eigenvector moves by about
+    ‖E‖/gap under a backward error E (Golub & Van Loan, 4th ed., §7.2.4), ~1e-12 here.  Inside
+    a cluster of the identical coaches' nearly repeated modes any basis is as good; and labels
+    are not compared, because the end coaches are mirror images and their bodies' shares tie to
+    rounding, which orders them in a label."""
+    from scipy.optimize import linear_sum_assignment
+
+    from railrig.analysis.modal import modal_analysis
+
+    sys_ = railrig.state_space(_benchmark_models().train_model(3, 3))
+    monkeypatch.setattr(fr, "PART_OVERHEAD_S", 0.0)
+    split = modal_analysis(sys_)
+    monkeypatch.setattr(fr, "PART_OVERHEAD_S", np.inf)
+    whole = modal_analysis(sys_)
+    # the split happened: the eigenvectors vanish outside one half
+    assert np.count_nonzero(split.right) <= 0.5 * np.count_nonzero(whole.right)
+    a, b = split.eigenvalues, whole.eigenvalues
+    r, c = linear_sum_assignment(np.abs(a[:, None] - b[None, :]))
+    assert np.max(np.abs(a[r] - b[c]) / np.maximum(np.abs(b[c]), 1.0)) < 1e-9
+    assert split.zero_eigenvalues == whole.zero_eigenvalues
+    assert split.rigid_body_modes == whole.rigid_body_modes
+    assert len(split.modes) == len(whole.modes)
+    lam = np.array([m.eigenvalue for m in whole.modes])
+    gap = np.abs(lam[:, None] - lam[None, :]) / np.abs(lam)[:, None]
+    np.fill_diagonal(gap, np.inf)
+    alone = gap.min(axis=1) > 1e-4
+    assert alone.sum() > 20
+    for ms, mw, ok in zip(split.modes, whole.modes, alone, strict=True):
+        if ok:
+            ks, kw = ms.kinetic_by_body, mw.kinetic_by_body
+            assert ks.keys() == kw.keys()
+            assert max(abs(ks[b] - kw[b]) for b in kw) < 1e-6
+            assert abs(ms.natural_frequency_hz - mw.natural_frequency_hz) <= 1e-9 * mw.natural_frequency_hz

@@ -105,6 +105,7 @@ __all__ = [
     "modal_form",
     "gemm_rate",
     "time_per_frequency",
+    "parts_pay",
 ]
 
 #: Largest eigenvalue condition number ``κ_k = ‖w_k‖ ‖v_k‖`` (unit-norm right vectors v, left
@@ -1775,16 +1776,16 @@ def _auto_route(sys_: StateSpace, s: np.ndarray, info: dict, S,
     return _h_superlu(sys_, s, S), "sparse"
 
 
-def _parts_pay(parts: Parts) -> bool:
-    """Whether solving by parts is estimated to be cheaper than solving the whole system:
-    always when it solves no more parts than one (it only leaves states out), else when the
-    eigendecomposition it saves, ``EIG_FLOPS (n³ − Σ nᵢ³)`` at :func:`gemm_rate`, exceeds
-    ``PART_OVERHEAD_S`` per part beyond the first."""
+def parts_pay(parts: Parts) -> bool:
+    """Whether solving by the independent ``parts``
+    (:func:`railrig.equations.decoupling.independent_parts`) is estimated to be cheaper than
+    solving the whole system: always when it solves no more parts than one (it only leaves
+    states out), else when the eigendecomposition it saves, ``EIG_FLOPS (n³ − Σ nᵢ³)`` at
+    :func:`gemm_rate`, exceeds ``PART_OVERHEAD_S`` per part beyond the first."""
     extra = len(parts.active) - 1
     if extra <= 0:
         return True
-    saved = EIG_FLOPS * (parts.n_states ** 3 - sum(len(p) ** 3 for p in parts.active))
-    return saved / gemm_rate() > PART_OVERHEAD_S * extra
+    return EIG_FLOPS * parts.cubic_saving / gemm_rate() > PART_OVERHEAD_S * extra
 
 
 def _auto_by_parts(sys_: StateSpace, s: np.ndarray, info: dict, S, parts: Parts
@@ -1835,7 +1836,7 @@ def _evaluate(sys_: StateSpace, s: np.ndarray, method: str) -> tuple[np.ndarray,
         # products with A (each made its own: 4–5 ms apiece at 1 000 states, measured)
         S = sparse_copy(sys_.A)
         parts = independent_parts(sys_.A, sys_.B, sys_.C, S)
-        if parts.split and _parts_pay(parts):
+        if parts.split and parts_pay(parts):
             h, used = _auto_by_parts(sys_, s, info, S, parts)
         else:
             h, used = _auto_route(sys_, s, info, S)

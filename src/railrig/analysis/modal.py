@@ -28,6 +28,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..equations.companion import companion_form, eig_left_right
+from ..equations.decoupling import Parts, components
 from ..equations.spectrum import Spectrum, spectrum
 from ..equations.statespace import StateSpace, as_system
 from ..errors import LabelError
@@ -390,11 +391,46 @@ def _eigen(system: StateSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     its optimal workspace): when ``A`` is the plain companion form of the model's symmetric
     M, C, K, geev computes the right vectors only and the left ones are derived from them
     (:mod:`railrig.equations.companion`); else geev computes both sets.  ``scipy.linalg.eig``
-    when the direct call fails."""
+    when the direct call fails.  A state matrix with independent parts
+    (:func:`railrig.equations.decoupling.components`) is decomposed part by part where that
+    pays (:func:`railrig.analysis.frequency.parts_pay`), the vectors zero outside their part
+    (exact: the eigenvalues of a block-diagonal matrix are its blocks', and an eigenvector of
+    a block, padded with zeros, is one of the whole)."""
+    from .frequency import parts_pay
+
+    parts = components(system.A)
+    if parts.split and parts_pay(parts):
+        return _eigen_by_parts(system, parts)
     lam, vl, vr = eig_left_right(system.A, companion_form(system))
     if lam is None:
         lam, vl, vr = sla.eig(system.A, left=True, right=True)
     return lam, vl, vr
+
+
+def _eigen_by_parts(system: StateSpace, parts: Parts
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_eigen` of each independent part, assembled: the eigenvalues part after part
+    (LAPACK's order inside each), unit left and right vectors zero outside their part; the
+    left ones derived from the right ones where the part keeps the companion form of the
+    model's M, C, K (:meth:`railrig.equations.companion.CompanionForm.part`)."""
+    n = system.n_states
+    A = np.asarray(system.A)
+    whole = companion_form(system)
+    lam = np.empty(n, dtype=complex)
+    VL = np.zeros((n, n), dtype=complex)
+    VR = np.zeros((n, n), dtype=complex)
+    start = 0
+    for idx in parts.active:
+        block = A[np.ix_(idx, idx)]
+        lp, vl, vr = eig_left_right(block, None if whole is None else whole.part(idx))
+        if lp is None:
+            lp, vl, vr = sla.eig(block, left=True, right=True)
+        cols = np.arange(start, start + len(idx))
+        lam[cols] = lp
+        VL[np.ix_(idx, cols)] = vl
+        VR[np.ix_(idx, cols)] = vr
+        start += len(idx)
+    return lam, VL, VR
 
 
 def _undamped_frequencies(system: StateSpace) -> np.ndarray:

@@ -41,7 +41,7 @@ from scipy.sparse.csgraph import connected_components
 from .sparsity import sparse_copy
 from .statespace import StateSpace
 
-__all__ = ["Parts", "independent_parts", "part_system", "MIN_PART_STATES"]
+__all__ = ["Parts", "components", "independent_parts", "part_system", "MIN_PART_STATES"]
 
 #: Smallest part solved on its own: smaller components that carry a response are merged into
 #: groups of at least this many states (each route has a fixed cost of ~1 ms of set-up,
@@ -63,6 +63,12 @@ class Parts:
     components: int
     active: tuple[np.ndarray, ...]
     idle_states: int
+
+    @property
+    def cubic_saving(self) -> int:
+        """``n³ − Σ nᵢ³`` over the parts solved: what solving by parts saves of an O(n³)
+        decomposition, in units of its constant."""
+        return self.n_states ** 3 - sum(len(p) ** 3 for p in self.active)
 
     @property
     def split(self) -> bool:
@@ -101,8 +107,7 @@ def independent_parts(A, B: np.ndarray, C: np.ndarray, sparse_a=None) -> Parts:
     (2, [[0, 2]], 1)
     """
     n = B.shape[0]
-    S = sparse_a if sparse_a is not None else sparse_copy(A, density=1.0)
-    count, label = connected_components(sp.csr_matrix(S), directed=True, connection="weak")
+    count, label = _components(A, sparse_a)
     reached = np.zeros(count, dtype=bool)
     seen = np.zeros(count, dtype=bool)
     reached[np.unique(label[np.any(B != 0, axis=1)])] = True
@@ -110,6 +115,28 @@ def independent_parts(A, B: np.ndarray, C: np.ndarray, sparse_a=None) -> Parts:
     carries = np.flatnonzero(reached & seen)
     members = [np.flatnonzero(label == c) for c in carries]
     idle = n - sum(len(m) for m in members)
+    return Parts(n, count, _merged(members), int(idle))
+
+
+def components(A, sparse_a=None) -> Parts:
+    """All independent parts of ``A`` (whatever the inputs and outputs: the eigenvalues of
+    every part are eigenvalues of ``A``), as :class:`Parts` with none idle; small components
+    merged as in :func:`independent_parts`."""
+    count, label = _components(A, sparse_a)
+    members = [np.flatnonzero(label == c) for c in range(count)]
+    return Parts(int(label.shape[0]), count, _merged(members), 0)
+
+
+def _components(A, sparse_a) -> tuple[int, np.ndarray]:
+    """The number of weakly connected components of the pattern of ``A`` and each state's."""
+    S = sparse_a if sparse_a is not None else sparse_copy(A, density=1.0)
+    count, label = connected_components(sp.csr_matrix(S), directed=True, connection="weak")
+    return int(count), label
+
+
+def _merged(members: list[np.ndarray]) -> tuple[np.ndarray, ...]:
+    """The components ``members`` with those below ``MIN_PART_STATES`` merged into groups of
+    at least that size (in the order of their first state), largest first."""
     large = [m for m in members if len(m) >= MIN_PART_STATES]
     small = sorted((m for m in members if len(m) < MIN_PART_STATES), key=lambda m: m[0])
     merged: list[list[np.ndarray]] = []
@@ -127,7 +154,7 @@ def independent_parts(A, B: np.ndarray, C: np.ndarray, sparse_a=None) -> Parts:
             merged.append(group)
     large += [np.sort(np.concatenate(g)) for g in merged]
     large.sort(key=lambda m: (-len(m), m[0]))
-    return Parts(n, int(count), tuple(large), int(idle))
+    return tuple(large)
 
 
 def part_system(system: StateSpace, states: np.ndarray) -> StateSpace:
