@@ -148,6 +148,24 @@ def test_frequency_response_by_parts_against_dense_solves(split_always):
         < 1e-9
 
 
+def test_cancelling_parts_are_solved_whole(split_always):
+    """Two independent blocks that differ by 1e-3, driven by the same inputs and seen as the
+    difference of their states: the parts' responses cancel to 1e-3 of their size, so their
+    errors need not be within the tolerance of the sum, and the whole system is solved."""
+    rng = np.random.default_rng(9)
+    blk = _random_block(rng, 36)
+    n = 72
+    A = sla.block_diag(blk, blk * (1.0 + 1e-3))
+    B = np.vstack([np.eye(36)[:, :3], np.eye(36)[:, :3]])
+    C = np.hstack([np.eye(36)[:4], -np.eye(36)[:4]])
+    sys_ = StateSpace(A, B, C, np.zeros((4, 3)), tuple(f"x{k}" for k in range(n)),
+                      ("u0", "u1", "u2"), ("y0", "y1", "y2", "y3"))
+    f = np.linspace(0.01, 1.0, 60)
+    frf = frequency_response(sys_, f)
+    assert "cancel" in frf.attrs["route_reason"] and "parts" not in frf.attrs
+    assert _row_error(frf.values, _dense(sys_, f)) < 1e-9
+
+
 def test_no_part_carries_a_response(split_always):
     """The inputs reach one block and the outputs see the other: H is D exactly."""
     rng = np.random.default_rng(7)
@@ -333,4 +351,5 @@ def test_modal_analysis_by_parts(monkeypatch):
             ks, kw = ms.kinetic_by_body, mw.kinetic_by_body
             assert ks.keys() == kw.keys()
             assert max(abs(ks[b] - kw[b]) for b in kw) < 1e-6
-            assert abs(ms.natural_frequency_hz - mw.natural_frequency_hz) <= 1e-9 * mw.natural_frequency_hz
+            fs, fw = ms.natural_frequency_hz, mw.natural_frequency_hz
+            assert abs(fs - fw) <= 1e-9 * fw

@@ -1299,6 +1299,11 @@ SPARSE_STEP_FLOPS = 40.0
 #: 20 ms whole at 2 000 frequencies (best of 7, one thread), so below ~10 ms of saved
 #: eigendecomposition a split does not pay
 PART_OVERHEAD_S = 0.01
+#: Largest ratio of the sum over the parts of an output's largest |H| to the largest |H| of
+#: their sum: each part's response is accurate to ``REFINE_TOL`` of its own size, so the sum is
+#: within 1e-9 of its own size (the accuracy goal, 3.3 × REFINE_TOL) while the ratio stays
+#: below 3; above it (the parts cancel) the whole system is solved instead
+PART_CANCELLATION = 3.0
 #: Fixed Python cost per frequency of the per-frequency routes (banded, sparse), s.
 STEP_OVERHEAD_S = 5.0e-6
 SPLU_OVERHEAD_S = 1.0e-4
@@ -1799,15 +1804,28 @@ def _auto_by_parts(sys_: StateSpace, s: np.ndarray, info: dict, S, parts: Parts
     h = np.zeros((F, p, m), dtype=complex)
     whole = companion_form(sys_, S) if DERIVE_LEFT_VECTORS else None
     used, reasons, estimates = [], [], []
+    size = np.zeros(p)                         # Σ over the parts of each output's largest |H|
     for k, idx in enumerate(parts.active):
         part = part_system(sys_, idx)
         sub = {}
         hk, route = _auto_route(part, s, sub, None if S is None else S[idx][:, idx],
                                 None if whole is None else whole.part(idx))
         h += hk
+        size += np.abs(hk).max(axis=(0, 2), initial=0.0)
         used.append(route)
         reasons.append(f"part {k + 1} ({len(idx)} states): {route}, {sub['route_reason']}")
         estimates.append(f"part {k + 1}: {sub['route_estimates']}")
+    total = np.abs(h).max(axis=(0, 2), initial=0.0)
+    if np.any(size > PART_CANCELLATION * total):
+        # the parts' contributions cancel in some output: their errors (each within the
+        # route's tolerance of its own size) need not be within it of the sum's
+        o = int(np.argmax(size / np.maximum(total, np.finfo(float).tiny)))
+        h, route = _auto_route(sys_, s, info, S)
+        info["route_reason"] = (f"{parts.describe()}, but the parts' responses cancel in "
+                                f"output '{sys_.outputs[o]}' (largest |H| {total[o]:.3g} "
+                                f"against {size[o]:.3g} summed over the parts), so the whole "
+                                f"system was solved: {info['route_reason']}")
+        return h, route
     info["route_reason"] = "; ".join([parts.describe(), *reasons])
     info["route_estimates"] = "; ".join(estimates) or "none (no part carries a response)"
     info["parts"] = ", ".join(f"{len(idx)} states: {route}"
