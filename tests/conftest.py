@@ -3,7 +3,9 @@ and runs the suite with one BLAS thread (the matrices are small; threads only co
 cores).  ``RAILRIG_TEST_BLAS_THREADS=N`` runs it with N BLAS threads instead (the portability
 check runs once with 2: threaded kernels split and sum in another order)."""
 
+import importlib.util
 import os
+import pathlib
 import sys
 
 import pytest
@@ -31,3 +33,14 @@ def _blas_threads():
 
     with threadpool_limits(blas_threads()):
         yield
+
+
+@pytest.fixture(scope="session")
+def benchmark_models():
+    """The model generators of ``benchmarks/models.py`` (random-coupled bodies, chains, trains
+    of flexible coaches), loaded as a module: the benchmark families at test sizes."""
+    path = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "models.py"
+    spec = importlib.util.spec_from_file_location("bench_models", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod

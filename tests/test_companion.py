@@ -16,9 +16,6 @@ Tolerances come from first-order perturbation theory (Golub & Van Loan, Matrix C
 
 from __future__ import annotations
 
-import importlib.util
-import pathlib
-
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -33,28 +30,20 @@ from railrig.equations.companion import companion_form, eig_left_right
 from railrig.equations.statespace import StateSpace
 
 EPS = np.finfo(float).eps
-ROOT = pathlib.Path(__file__).resolve().parents[1]
 
-
-def _benchmark_models():
-    spec = importlib.util.spec_from_file_location("bench_models", ROOT / "benchmarks"
-                                                  / "models.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 @pytest.fixture(scope="module")
-def train():
+def train(benchmark_models):
     """Three identical flexible coaches (benchmarks/models.py): nearly repeated eigenvalues of
     the identical coaches, 324 states."""
-    return railrig.state_space(_benchmark_models().train_model(3, 3))
+    return railrig.state_space(benchmark_models.train_model(3, 3))
 
 
 @pytest.fixture(scope="module")
-def random_bodies():
+def random_bodies(benchmark_models):
     """Twelve rigid bodies coupled at random (no symmetry, no band), 144 states."""
-    return railrig.state_space(_benchmark_models().random_bodies(12, 50))
+    return railrig.state_space(benchmark_models.random_bodies(12, 50))
 
 
 def _geev_both(A):

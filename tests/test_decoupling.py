@@ -14,9 +14,6 @@ operations they are compared bit for bit.
 
 from __future__ import annotations
 
-import importlib.util
-import pathlib
-
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -28,16 +25,8 @@ from railrig.equations.companion import companion_form
 from railrig.equations.decoupling import MIN_PART_STATES, independent_parts, part_system
 from railrig.equations.statespace import StateSpace
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
 EPS = np.finfo(float).eps
 
-
-def _benchmark_models():
-    spec = importlib.util.spec_from_file_location("bench_models", ROOT / "benchmarks"
-                                                  / "models.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 @pytest.fixture
@@ -237,13 +226,13 @@ def test_uncoupled_oscillators_against_the_closed_form(split_always):
 
 
 @pytest.fixture(scope="module")
-def train():
+def train(benchmark_models):
     """Two identical flexible coaches (benchmarks/models.py): their vertical and lateral halves
     are independent parts, and the vertical forces reach only the vertical one."""
-    return railrig.state_space(_benchmark_models().train_model(2, 5))
+    return railrig.state_space(benchmark_models.train_model(2, 5))
 
 
-def test_split_only_where_it_pays():
+def test_split_only_where_it_pays(benchmark_models):
     """Two coupled halves of 42 states (the coach on its stand) are solved whole: the split
     would save ~0.3 ms of eigendecomposition against ~10 ms of a second route's fixed cost;
     leaving states out always pays; the 1 020-state train is split."""
@@ -257,7 +246,7 @@ def test_split_only_where_it_pays():
     sys_, _ = _system([_random_block(rng, 12), _random_block(rng, 10)], [True, False],
                       [True, True], rng)
     assert fr.parts_pay(independent_parts(sys_.A, sys_.B, sys_.C))
-    big = _benchmark_models().train_model(5, 11)
+    big = benchmark_models.train_model(5, 11)
     big_sys = railrig.state_space(big)
     # both halves driven and seen
     two = independent_parts(big_sys.A, np.ones_like(big_sys.B), np.ones_like(big_sys.C))
@@ -313,7 +302,7 @@ def test_companion_form_of_a_part(train):
     assert whole.part(np.array([i, whole.n + i])) is None
 
 
-def test_modal_analysis_by_parts(monkeypatch):
+def test_modal_analysis_by_parts(monkeypatch, benchmark_models):
     """The modal analysis of a train of three identical coaches (324 states, two independent
     halves) by parts against the whole-system eigendecomposition: the same eigenvalues
     (matched one to one, to 1e-9 of their modulus: both are backward-stable decompositions of
@@ -328,7 +317,7 @@ def test_modal_analysis_by_parts(monkeypatch):
 
     from railrig.analysis.modal import modal_analysis
 
-    sys_ = railrig.state_space(_benchmark_models().train_model(3, 3))
+    sys_ = railrig.state_space(benchmark_models.train_model(3, 3))
     monkeypatch.setattr(fr, "PART_OVERHEAD_S", 0.0)
     split = modal_analysis(sys_)
     monkeypatch.setattr(fr, "PART_OVERHEAD_S", np.inf)
