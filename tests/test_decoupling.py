@@ -342,3 +342,37 @@ def test_modal_analysis_by_parts(monkeypatch, benchmark_models):
             assert max(abs(ks[b] - kw[b]) for b in kw) < 1e-6
             fs, fw = ms.natural_frequency_hz, mw.natural_frequency_hz
             assert abs(fs - fw) <= 1e-9 * fw
+
+
+def _simulated(sys_: StateSpace, t: np.ndarray, inputs: dict, **kw) -> np.ndarray:
+    from railrig.analysis.timeresp import simulate
+
+    res = simulate(sys_, t, inputs, **kw)
+    return np.stack([res.data[o].values for o in sys_.outputs])
+
+
+def test_time_response_leaves_out_the_parts_that_cannot_show():
+    """Three blocks: one driven, one not driven (zero initial state), one not seen.  The time
+    response runs on the driven and seen block alone: bit for bit the response of that block
+    as a system of its own, and within 1e-9 of each output's peak of the whole system's
+    (simulated with its states, which keeps every state)."""
+    rng = np.random.default_rng(10)
+    blocks = [_random_block(rng, 20), _random_block(rng, 16), _random_block(rng, 12)]
+    sys_, sets = _system(blocks, [True, False, True], [True, True, False], rng)
+    t = np.arange(2001) * 1e-3
+    u = {"u0": np.sin(2 * np.pi * 3.0 * t), "u2": np.cos(2 * np.pi * 1.3 * t)}
+    y = _simulated(sys_, t, u)
+    alone = StateSpace(np.asarray(sys_.A)[np.ix_(sets[0], sets[0])], sys_.B[sets[0]],
+                       sys_.C[:, sets[0]], sys_.D, tuple(sys_.states[i] for i in sets[0]),
+                       sys_.inputs, sys_.outputs)
+    assert np.array_equal(y, _simulated(alone, t, u))
+    full = _simulated(sys_, t, u, states=True)
+    peak = np.abs(full).max(axis=1, keepdims=True)
+    assert np.max(np.abs(y - full) / peak) < 1e-9
+    # started away from rest, the undriven but seen block shows its free response: kept
+    x0 = np.zeros(sys_.n_states)
+    x0[sets[1][0]] = 1.0
+    y0 = _simulated(sys_, t, u, x0=x0)
+    full0 = _simulated(sys_, t, u, x0=x0, states=True)
+    assert np.max(np.abs(y0 - full0) / np.abs(full0).max(axis=1, keepdims=True)) < 1e-9
+    assert not np.allclose(y0, y)

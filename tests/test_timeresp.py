@@ -14,6 +14,7 @@ import sys
 import control
 import numpy as np
 import pytest
+import scipy.linalg as sla
 import scipy.signal as sps
 
 import gallery
@@ -387,3 +388,34 @@ def test_output_thread_gives_the_same_record(monkeypatch, name):
     inline = simulate(sys_, t, inputs)
     for o in sys_.outputs:
         assert np.array_equal(threaded[o], inline[o]), o
+
+
+def test_free_response_of_modes_no_input_reaches():
+    """x0 starts modes that no input reaches, seen by outputs that also see driven modes: the
+    modal route used to prune those modes by the inputs' bound alone and returned zero for
+    their free response.  Reference: ``C expm(A t) x0`` (scipy.linalg.expm) at a few instants,
+    to 1e-9 of each output's peak (the route's exact discretisation is accurate to ~1e-12;
+    expm's own error is a few eps times ‖A t‖)."""
+    from railrig.equations.statespace import StateSpace
+
+    rng = np.random.default_rng(11)
+    n1, n2 = 12, 10
+    blocks = []
+    for k in (n1, n2):
+        X = rng.standard_normal((k, k))
+        blocks.append(X - (np.abs(np.linalg.eigvals(X)).max() + 1.0) * np.eye(k))
+    A = sla.block_diag(*blocks)
+    B = np.zeros((n1 + n2, 1))
+    B[:n1, 0] = rng.standard_normal(n1)                  # the input reaches block 1 only
+    C = rng.standard_normal((2, n1 + n2))                # both outputs see both blocks
+    sys_ = StateSpace(A, B, C, np.zeros((2, 1)), tuple(f"x{i}" for i in range(n1 + n2)),
+                      ("u",), ("y0", "y1"))
+    x0 = np.zeros(n1 + n2)
+    x0[n1:] = rng.standard_normal(n2)                    # block 2 started away from rest
+    t = np.arange(1001) * 1e-3
+    res = simulate(sys_, t, None, x0=x0)
+    y = np.stack([res.data["y0"].values, res.data["y1"].values])
+    at = [0, 10, 100, 500, 1000]
+    ref = np.stack([C @ sla.expm(A * t[k]) @ x0 for k in at], axis=1)
+    peak = np.abs(ref).max(axis=1, keepdims=True)
+    assert np.max(np.abs(y[:, at] - ref) / peak) < 1e-9

@@ -44,6 +44,7 @@ import numpy as np
 import scipy.linalg as sla
 import xarray as xr
 
+from ..equations.decoupling import independent_parts
 from ..equations.statespace import StateSpace, as_system
 from ..errors import AnalysisError, InputError, RailrigWarning, check_labels
 from ..io import atomic_path, atomic_write_text
@@ -305,7 +306,8 @@ class ModalRecursion:
     LIFT = 64
     SCAN = 16  # samples per block of the two-level diagonal-mode scan
 
-    def __init__(self, sys_: StateSpace, h: float, method: str, oo: list[int]):
+    def __init__(self, sys_: StateSpace, h: float, method: str, oo: list[int],
+                 x0: np.ndarray | None = None):
         self.ok = False
         bal = balanced(sys_)
         self.sc = balancing_scale(sys_.A)
@@ -357,7 +359,15 @@ class ModalRecursion:
             bound = (wb / np.maximum(np.abs(lamd.real), 1e-300 + 1e-12 * np.abs(lamd)))[
                 None, :] * cv                                               # (p, modes)
         top = bound.max(axis=1, initial=0.0)[:, None]
-        keep &= np.any((bound >= 1e-13 * top) & (top > 0), axis=0)
+        seen = np.any((bound >= 1e-13 * top) & (top > 0), axis=0)
+        if x0 is not None and np.any(x0):
+            # the free response from x0: mode i contributes |w_i x0| |C v_i| at most, which
+            # the input bound does not see (a mode no input reaches, started by x0 — its
+            # output would be lost); pruned on the same rounding level of its own kind
+            free = np.abs(Wd @ (np.asarray(x0, dtype=float) / self.sc))[None, :] * cv
+            top_x = free.max(axis=1, initial=0.0)[:, None]
+            seen |= np.any((free >= 1e-13 * top_x) & (top_x > 0), axis=0)
+        keep &= seen
         self.n_pruned = int(np.sum(lamd.imag >= 0) - np.sum(keep))
         weight = np.where(lamd[keep].imag > 0, 2.0, 1.0)
         self.lam = lamd[keep]
@@ -564,7 +574,7 @@ def _run_chunks(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_state
     C, D, D1 = sys_.C[oo], sys_.D[oo], sys_.D1[oo]
     need_rate = bool(np.any(D1))
     has_d = bool(np.any(D))
-    rec = None if want_states or n == 0 else ModalRecursion(sys_, h, method, oo)
+    rec = None if want_states or n == 0 else ModalRecursion(sys_, h, method, oo, x)
     use_modal = rec is not None and rec.ok
     if use_modal:
         driven = sorted(sources)
@@ -719,6 +729,7 @@ def simulate(system: StateSpace | Model, time,
           else list(range(len(sys_.outputs))))
     inputs = above_nyquist_as_sampled(inputs, h)
     sources = _input_sources(sys_, inputs, t)
+    run_sys, run_x0 = (sys_, x0) if states else _responding_part(sys_, sources, x0, oo)
     # outputs are written chunk by chunk into one (output, time) array: no concatenation and
     # no transposed copy of the whole record afterwards
     Yt = np.empty((len(oo), len(t)))
@@ -734,8 +745,8 @@ def simulate(system: StateSpace | Model, time,
                 pending[-2].result()
             pending.append(pool.submit(stage))
 
-        for _, Y, Xc in _run_chunks(sys_, h, len(t), sources, x0, float(t[0]), method, oo,
-                                    _CHUNK if not states else max(_CHUNK, len(t)),
+        for _, Y, Xc in _run_chunks(run_sys, h, len(t), sources, run_x0, float(t[0]), method,
+                                    oo, _CHUNK if not states else max(_CHUNK, len(t)),
                                     want_states=states, out=Yt,
                                     submit=submit if OUTPUT_THREAD else None):
             if states:
@@ -749,6 +760,34 @@ def simulate(system: StateSpace | Model, time,
                             "over this duration)")
     names = [sys_.outputs[o] for o in oo]
     return TimeResponse(_dataset(sys_, oo, names, t, Yt, X, method, h, transposed=True))
+
+
+def _responding_part(sys_: StateSpace, sources: dict[int, object], x0, oo: list[int]):
+    """The system reduced to the independent parts of its states
+    (:mod:`railrig.equations.decoupling`) that can show in the outputs ``oo``: those reached
+    by a driven input or started from a non-zero initial state, and seen by one of the
+    outputs; and the initial state on them.  The others stay at zero or are not seen, so the
+    outputs are exactly those of the whole system.  The system itself when nothing can be
+    left out (or nothing would be left, or ``x0`` is not a state vector: the whole system then
+    says what is wrong)."""
+    n = sys_.n_states
+    x = None if x0 is None else np.asarray(x0, dtype=float).ravel()
+    if n == 0 or (x is not None and x.shape != (n,)):
+        return sys_, x0
+    driven = np.zeros(n, dtype=bool)
+    if sources:
+        driven |= np.any(sys_.B[:, sorted(sources)] != 0, axis=1)
+    if x is not None:
+        driven |= x != 0
+    parts = independent_parts(sys_.A, driven[:, None], sys_.C[oo])
+    if not parts.idle_states or not parts.active:
+        return sys_, x0
+    keep = np.sort(np.concatenate(parts.active))
+    part = StateSpace(np.asarray(sys_.A)[np.ix_(keep, keep)], sys_.B[keep], sys_.C[:, keep],
+                      sys_.D, tuple(sys_.states[i] for i in keep), sys_.inputs, sys_.outputs,
+                      sys_.D1, sys_.input_units, sys_.output_units, None, sys_.name,
+                      dict(sys_.meta))
+    return part, None if x is None else x[keep]
 
 
 @dataclass(frozen=True)
