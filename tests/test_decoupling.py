@@ -376,3 +376,10 @@ def test_time_response_leaves_out_the_parts_that_cannot_show():
     full0 = _simulated(sys_, t, u, x0=x0, states=True)
     assert np.max(np.abs(y0 - full0) / np.abs(full0).max(axis=1, keepdims=True)) < 1e-9
     assert not np.allclose(y0, y)
+    # the feed-throughs D u and D1 u' stay with the outputs
+    withd = StateSpace(sys_.A, sys_.B, sys_.C, rng.standard_normal((4, 3)), sys_.states,
+                       sys_.inputs, sys_.outputs, rng.standard_normal((4, 3)))
+    yd = _simulated(withd, t, u)
+    fulld = _simulated(withd, t, u, states=True)
+    assert np.max(np.abs(yd - fulld) / np.abs(fulld).max(axis=1, keepdims=True)) < 1e-9
+    assert np.max(np.abs(yd - y)) > 1e-3

@@ -44,7 +44,7 @@ import numpy as np
 import scipy.linalg as sla
 import xarray as xr
 
-from ..equations.decoupling import independent_parts
+from ..equations.decoupling import independent_parts, part_system
 from ..equations.statespace import StateSpace, as_system
 from ..errors import AnalysisError, InputError, RailrigWarning, check_labels
 from ..io import atomic_path, atomic_write_text
@@ -783,11 +783,7 @@ def _responding_part(sys_: StateSpace, sources: dict[int, object], x0, oo: list[
     if not parts.idle_states or not parts.active:
         return sys_, x0
     keep = np.sort(np.concatenate(parts.active))
-    part = StateSpace(np.asarray(sys_.A)[np.ix_(keep, keep)], sys_.B[keep], sys_.C[:, keep],
-                      sys_.D, tuple(sys_.states[i] for i in keep), sys_.inputs, sys_.outputs,
-                      sys_.D1, sys_.input_units, sys_.output_units, None, sys_.name,
-                      dict(sys_.meta))
-    return part, None if x is None else x[keep]
+    return part_system(sys_, keep, feedthrough=True), None if x is None else x[keep]
 
 
 @dataclass(frozen=True)

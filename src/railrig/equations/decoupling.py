@@ -157,13 +157,16 @@ def _merged(members: list[np.ndarray]) -> tuple[np.ndarray, ...]:
     return tuple(large)
 
 
-def part_system(system: StateSpace, states: np.ndarray) -> StateSpace:
+def part_system(system: StateSpace, states: np.ndarray, feedthrough: bool = False
+                ) -> StateSpace:
     """The part of ``system`` on the given (sorted) state indices: ``A_i``, ``B_i``, ``C_i``,
-    its states' labels, all inputs and outputs with their units, zero ``D`` and ``D1`` (the
-    feed-throughs belong to the whole system, once), no mechanics."""
+    its states' labels, all inputs and outputs with their units, no mechanics.  ``D`` and
+    ``D1`` are zero (a sum over the parts adds the whole system's feed-throughs once) unless
+    ``feedthrough`` (the part stands for the whole system's outputs alone)."""
     idx = np.asarray(states, dtype=int)
     p, m = system.C.shape[0], system.B.shape[1]
+    D, D1 = (system.D, system.D1) if feedthrough else (np.zeros((p, m)), None)
     return StateSpace(np.asarray(system.A)[np.ix_(idx, idx)], system.B[idx], system.C[:, idx],
-                      np.zeros((p, m)), tuple(system.states[i] for i in idx), system.inputs,
-                      system.outputs, None, system.input_units, system.output_units, None,
+                      D, tuple(system.states[i] for i in idx), system.inputs,
+                      system.outputs, D1, system.input_units, system.output_units, None,
                       system.name, dict(system.meta))
