@@ -44,8 +44,9 @@ from .statespace import StateSpace
 __all__ = ["Parts", "components", "independent_parts", "part_system", "MIN_PART_STATES"]
 
 #: Smallest part solved on its own: smaller components that carry a response are merged into
-#: groups of at least this many states (each route has a fixed cost of ~1 ms of set-up,
-#: against ~0.1 ms for the eigendecomposition of 32 states)
+#: groups of at least this many states (a frequency response's route costs ~10 ms per part
+#: besides its decompositions, measured on the coach on its stand, against ~0.1 ms for the
+#: eigendecomposition of 32 states)
 MIN_PART_STATES = 32
 
 
