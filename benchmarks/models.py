@@ -22,33 +22,44 @@ import railrig
 
 
 def random_bodies(n_bodies: int = 90, n_elements: int = 400, n_inputs: int = 4,
-                  n_outputs: int = 6, rng: np.random.Generator | None = None
-                  ) -> railrig.Model:
+                  n_outputs: int = 6, rng: np.random.Generator | None = None, *,
+                  damping_scale: float = 1.0, stiffness_exponents: tuple = (5.0, 7.0),
+                  grounded: bool = True, mass_range: tuple = (200.0, 2000.0),
+                  output_kinds: tuple = ("acceleration",)) -> railrig.Model:
     """A model of ``n_bodies`` rigid bodies coupled at random (see the module docstring);
-    ``6 n_bodies`` DOFs, ``12 n_bodies`` states."""
+    ``6 n_bodies`` DOFs, ``12 n_bodies`` states.
+
+    The keywords give the variants of benchmarks/accuracy.py (their defaults give the
+    benchmark family, the same random draws): every damping times ``damping_scale``; coupling
+    stiffnesses ``10**uniform(*stiffness_exponents)`` N/m; ``grounded=False`` leaves out the
+    ground bushings (a free-floating assembly: rigid-body modes, and mechanisms wherever the
+    one-axis couplings do not hold a body in all six directions); masses uniform in
+    ``mass_range`` kg; output ``k`` of kind ``output_kinds[k % len(output_kinds)]``."""
     rng = np.random.default_rng(16) if rng is None else rng
     pos = rng.uniform([0.0, -2.0, 0.0], [20.0, 2.0, 2.0], size=(n_bodies, 3))
-    mass = rng.uniform(200.0, 2000.0, n_bodies)
+    mass = rng.uniform(*mass_range, n_bodies)
     bodies, elements = [], []
     for b in range(n_bodies):
         radius = 0.5 + rng.random()          # inertia of a solid sphere-like body
         inertia = (0.4 * mass[b] * radius ** 2 * rng.uniform(0.7, 1.3, 3)).tolist()
         bodies.append({"name": f"b{b}", "mass": float(mass[b]), "inertia": inertia,
                        "position": pos[b].tolist()})
+        if not grounded:
+            continue
         elements.append({"name": f"g{b}", "type": "bushing", "body_i": "ground",
                          "body_j": f"b{b}", "point": pos[b].tolist(),
                          "k": (rng.uniform(1e4, 1e5, 3)).tolist(),
                          "kr": (rng.uniform(1e4, 1e5, 3)).tolist(),
-                         "c": (rng.uniform(50.0, 500.0, 3)).tolist(),
-                         "cr": (rng.uniform(50.0, 500.0, 3)).tolist()})
+                         "c": (damping_scale * rng.uniform(50.0, 500.0, 3)).tolist(),
+                         "cr": (damping_scale * rng.uniform(50.0, 500.0, 3)).tolist()})
     for e in range(n_elements):
         i, j = rng.choice(n_bodies, size=2, replace=False)
         pi = pos[i] + rng.uniform(-0.5, 0.5, 3)
         pj = pos[j] + rng.uniform(-0.5, 0.5, 3)
         elements.append({"name": f"e{e}", "body_i": f"b{i}", "point_i": pi.tolist(),
                          "body_j": f"b{j}", "point_j": pj.tolist(),
-                         "k": float(10.0 ** rng.uniform(5.0, 7.0)),
-                         "c": float(10.0 ** rng.uniform(2.0, 4.0))})
+                         "k": float(10.0 ** rng.uniform(*stiffness_exponents)),
+                         "c": float(damping_scale * 10.0 ** rng.uniform(2.0, 4.0))})
     # distinct bodies for all channels when there are enough bodies
     share = n_inputs + n_outputs > n_bodies
     which = np.concatenate([rng.choice(n_bodies, size=n_inputs, replace=False),
@@ -61,7 +72,8 @@ def random_bodies(n_bodies: int = 90, n_elements: int = 400, n_inputs: int = 4,
                        "point": pos[b].tolist(), "direction": (d / np.linalg.norm(d)).tolist()})
     for k, b in enumerate(which[n_inputs:]):
         d = rng.standard_normal(3)
-        outputs.append({"name": f"a{k}", "type": "acceleration", "body": f"b{b}",
+        outputs.append({"name": f"a{k}", "type": output_kinds[k % len(output_kinds)],
+                        "body": f"b{b}",
                         "point": pos[b].tolist(),
                         "direction": (d / np.linalg.norm(d)).tolist()})
     return railrig.model_from_dict({"format": "railrig/1", "name": f"random-{n_bodies}",

@@ -218,9 +218,10 @@ def test_distinct_eigenvalues_need_no_inverse():
 def test_rounding_bound_covers_the_plain_modal_error():
     """The a-priori bound decides which grid points are probed: wherever the plain modal sum
     misses a dense solve (refined once: the reference) by more than a tenth of REFINE_TOL,
-    BOUND_SAFETY × the bound must reach that error.  The coach on the servo-hydraulic stand
-    is the worst case measured (error/bound up to 9.7 where the error exceeds 3e-11, so
-    BOUND_SAFETY = 100 leaves a margin of 10)."""
+    BOUND_SAFETY × the bound must reach that error.  The coach on the servo-hydraulic stand:
+    error/bound up to 17 where the error exceeds 3e-11 (measured; 9.7 in an earlier round), so
+    BOUND_SAFETY = 100 leaves a margin of 6 here (the power car on the same stand: 78, the
+    freight wagon 378 from its residue errors, which the peak probes find; docs/performance.md)."""
     sys_ = balanced(railrig.state_space(railrig.load_model("coach-hydraulic-stand")))
     form = ModalForm(sys_)
     assert form.ok
@@ -498,3 +499,82 @@ def test_peak_probes_find_the_residue_errors_next_to_damped_modes():
     probed = f[form.probes]
     assert np.any((probed > 6.2) & (probed < 6.9))      # a probe next to the two modes
     assert err[band].max() <= 5e-10
+
+
+def _next_to_longitudinal_mode(offset_hz):
+    """The coach on its stand, 600 frequencies 0.1–60 Hz plus one ``offset_hz`` above its
+    nearly undamped 1.05 Hz mode (ζ = 5e-5): ``(sys_, f, k)`` with ``k`` that point's index."""
+    sys_ = railrig.state_space(railrig.load_model("coach-on-stand"))
+    form, _ = fr.modal_form(sys_)
+    lam = form.lam[(form.lam.imag > 0) & (-form.lam.real < 1e-3 * np.abs(form.lam))]
+    mode = lam[np.argmin(np.abs(lam.imag / (2 * np.pi) - 1.05))]
+    fk = mode.imag / (2 * np.pi) + offset_hz
+    f = np.sort(np.r_[np.linspace(0.1, 60.0, 600), fk])
+    return sys_, f, int(np.argmin(np.abs(f - fk)))
+
+
+def test_refinement_iterates_next_to_a_nearly_undamped_mode():
+    """0.3 mHz from the coach's 1.05 Hz mode one refinement step leaves 1.1e-9 of the output's
+    largest |H| (against a refined dense solve; the plain sum 5e-9): the relative error of the
+    modal factors there makes refinement converge slowly.  The automatic route refines on
+    until the change stops halving, and solves directly where it stalls above REFINE_TOL/10:
+    within the 1e-9 goal everywhere."""
+    sys_, f, k = _next_to_longitudinal_mode(3e-4)
+    s = 2j * np.pi * f
+    ref = _dense(sys_, s, refine=True)
+    scale = np.abs(ref).max(axis=(0, 2))
+    frf = frequency_response(sys_, f)
+    out = np.transpose(frf.values, (2, 0, 1)) - sys_.D[None] - s[:, None, None] * sys_.D1[None]
+    err = (np.abs(out - ref) / scale[None, :, None]).max(axis=(1, 2))
+    # the goal; the dense reference is within ~1e-10 of 40-digit arithmetic next to such a
+    # pole (measured with mpmath on the coach on the servo-hydraulic stand)
+    assert err.max() <= 1e-9
+    # the case is a real test: one step alone misses there by more than the refinement
+    # tolerance (measured 1.1e-9, 3.7 times REFINE_TOL)
+    form, bal = fr.modal_form(sys_)
+    one = form.evaluate_refined(s[k:k + 1])[0]
+    ref_b = _dense(bal, s[k:k + 1], refine=True)[0]
+    assert (np.abs(one - ref_b) / scale[:, None]).max() > fr.REFINE_TOL
+
+
+def test_stalled_refinement_falls_back_to_direct_solves(monkeypatch):
+    """Steps that make no progress (each changing the outputs by as much as the one before)
+    stop after the second, and where the change is still above REFINE_TOL/10 the frequency is
+    solved by a dense LU factorisation with one refinement step instead; frequencies whose
+    first change is below it are left as they are."""
+    sys_, f, k = _next_to_longitudinal_mode(3e-4)
+    s = 2j * np.pi * f
+    form, bal = fr.modal_form(sys_)
+    scale = form._scales(s, form.evaluate(s))
+    at = np.array([k, k - 1, int(np.argmin(np.abs(f - 30.0)))])
+    real_step = fr.ModalForm._refinement_step
+
+    def no_progress(self, *args):
+        dH, dY, dZ = real_step(self, *args)
+        return dH, np.zeros_like(dY), None if dZ is None else np.zeros_like(dZ)
+
+    monkeypatch.setattr(fr.ModalForm, "_refinement_step", no_progress)
+    first = form.evaluate_refined(s[at]) - form.evaluate(s[at])
+    change = (np.abs(first) / scale[None, :, None]).max(axis=(1, 2))
+    out = form.evaluate_refined(s[at], scale=scale)
+    stalled = np.flatnonzero(change > fr.REFINE_TOL / 10)
+    assert 0 in stalled and 2 not in stalled          # next to the pole, and 30 Hz
+    np.testing.assert_array_equal(form.direct, stalled)
+    ref = _dense(bal, s[at], refine=True)
+    # the same LU algorithm (LAPACK getrf/getrs) on the same matrix: rounding only
+    assert (np.abs(out[stalled] - ref[stalled]) / scale[None, :, None]).max() <= 1e-12
+    # the others keep the refined value of the steps
+    kept = np.setdiff1d(np.arange(len(at)), stalled)
+    np.testing.assert_allclose(out[kept], (form.evaluate(s[at]) + first)[kept], rtol=0,
+                               atol=1e-9 * scale.max())
+
+
+def test_route_reason_names_the_direct_solves():
+    """The automatic route's reason says where the refinement stalled and dense LU solves
+    ran (0.3 mHz from the coach's 1.05 Hz mode: there, measured)."""
+    sys_, f, _ = _next_to_longitudinal_mode(3e-4)
+    frf = frequency_response(sys_, f)
+    assert frf.method == "modal+refined"
+    assert "dense LU solves at" in frf.attrs["route_reason"]
+    frf = frequency_response(sys_, np.linspace(0.1, 60.0, 600))     # no point that close
+    assert "dense LU solves" not in frf.attrs["route_reason"]

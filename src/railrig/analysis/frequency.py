@@ -120,6 +120,10 @@ REFINE_TOL = 3.0e-10  # a third of the 1e-9 accuracy target (relative to a dense
 BOUND_SAFETY = 100.0
 #: Spread probes run whatever the bound says
 SAFETY_PROBES = 4
+#: Largest number of refinement steps at a refined frequency (ModalForm.evaluate_refined):
+#: the refined sets of benchmarks/accuracy.py's model variants took 1–3 steps, 4 once,
+#: before the change fell below REFINE_TOL/10 or stopped halving
+REFINE_STEPS = 4
 #: Largest cost of the peak probes (:meth:`ModalForm.evaluate_auto`), as a share of the plain
 #: modal sum's GEMM: a probe refines every input column at one frequency, ~8 n² m real
 #: operations against 4 F r p m for the sum, so a small model (n = 64, 2 000 frequencies,
@@ -908,17 +912,28 @@ class ModalForm:
             self._A_op = self.A if S is None else S
         return self._A_op
 
-    def evaluate_refined(self, s: np.ndarray, W: np.ndarray | None = None) -> np.ndarray:
-        """(F, p, k) with one step of residual refinement in the original coordinates:
-        ``X₁ = X₀ + (sI − A)⁻¹ (B − (sI − A) X₀)`` (Golub & Van Loan §3.5.3); the residual
-        uses A itself, which removes the error of the eigenvector factors to first order.
-        ``W`` (m, k) combines the input columns (``B W`` instead of ``B``; all columns when
-        ``None``).
+    def evaluate_refined(self, s: np.ndarray, W: np.ndarray | None = None,
+                         scale: np.ndarray | None = None) -> np.ndarray:
+        """(F, p, k) after residual refinement in the original coordinates: ``X₁ = X₀ + (sI −
+        A)⁻¹ (B − (sI − A) X₀)`` (Golub & Van Loan §3.5.3); the residual uses A itself, which
+        removes the error of the eigenvector factors to first order.  ``W`` (m, k) combines
+        the input columns (``B W`` instead of ``B``; all columns when ``None``).
 
         ``X₀ = V diag(1/(s − λ)) (V⁻¹ B W)`` reuses ``V⁻¹ B`` of the modal sum, and the
         correction is taken straight to the outputs, ``C (sI − A)⁻¹ R = (C V) diag(1/(s − λ))
         (V⁻¹ R)`` (plus the split-off block in both): two n × n products per frequency and
-        column, and a sparse product with A for the residual."""
+        column, and a sparse product with A for the residual.  The iterates are kept in modal
+        coordinates, ``X_j = V Y_j`` (``+ S_r Z_j`` for the split-off block), so a further
+        step is the same two products.
+
+        Without ``scale`` one step is taken (the probes: its change measures the plain sum's
+        error).  With ``scale`` (p,), the output scales of :meth:`_scales`, the steps go on at
+        each frequency while the last one changed an output by more than ``REFINE_TOL / 10``
+        of its scale and at most half the change of the step before (iterative refinement
+        converges linearly, by the relative error of the approximate inverse: next to a
+        nearly undamped pole one step may not be enough — measured 8e-9 → 1.1e-9 → 2e-10 of
+        the output's largest |H| on a coach on the servo-hydraulic stand, 1 mHz from its 1 Hz
+        mode, ζ = 1.3e-4), at most ``REFINE_STEPS`` steps."""
         WB = self.WB if W is None else self.WB @ W                       # (r, k)
         Bw = self.B if W is None else self.B @ W                         # (n, k)
         n, k = Bw.shape
@@ -926,37 +941,94 @@ class ModalForm:
         if q:
             Br = self.Br if W is None else self.Br @ W                   # (q, k)
         A = self._state_matrix()
+        steps = 1 if scale is None else REFINE_STEPS
         out = np.empty((len(s), p, k), dtype=complex)
+        stalled: list[int] = []
         chunk = max(1, _CHUNK_ELEMENTS // max(1, n * k * 2))
         with np.errstate(divide="ignore", invalid="ignore"):
             for a in range(0, len(s), chunk):
                 sc = s[a:a + chunk]
                 f = len(sc)
                 g = (1.0 / (sc[:, None] - self.lam[None, :])).T[:, :, None]   # (r, f, 1)
-                Y0 = (g * WB[:, None, :]).reshape(r, f * k)
-                X0 = self._right_times(Y0)                                    # (n, f·k)
-                H0 = self.CV @ Y0                                             # (p, f·k)
+                Y = g * WB[:, None, :]                                        # (r, f, k)
+                H = (self.CV @ Y.reshape(r, f * k)).reshape(p, f, k)
                 if q:
                     Mq = sc[:, None, None] * np.eye(q)[None] - self.T11[None]  # (f, q, q)
-                    Z0 = np.linalg.solve(Mq, np.broadcast_to(Br, (f, q, k)))
-                    Z0 = Z0.transpose(1, 0, 2).reshape(q, f * k)
-                    X0 += self.Sr @ Z0
-                    H0 += self.Cr @ Z0
-                # A X₀ for the real A as a real product with the (re, im) columns of X₀ side
-                # by side: a complex X₀ would make A complex (a copy of A per chunk) and the
-                # product complex
-                X0 = np.ascontiguousarray(X0)
-                R = (A @ X0.view(np.float64)).view(complex)
-                R -= np.repeat(sc, k)[None, :] * X0
-                R.reshape(n, f, k)[...] += Bw[:, None, :]
-                dH = self.CV @ (self._left_times_pairs(R).reshape(r, f, k) * g).reshape(
-                    r, f * k)
-                if q:
-                    SR = (self.Sinv_r @ R).reshape(q, f, k).transpose(1, 0, 2)
-                    Y = np.linalg.solve(Mq, SR).transpose(1, 0, 2).reshape(q, f * k)
-                    dH += self.Cr @ Y
-                out[a:a + f] = (H0 + dH).reshape(p, f, k).transpose(1, 0, 2)
+                    Z = np.linalg.solve(Mq, np.broadcast_to(Br, (f, q, k))).transpose(1, 0, 2)
+                    H += (self.Cr @ Z.reshape(q, f * k)).reshape(p, f, k)
+                live = np.arange(f)           # the frequencies of the chunk still refined
+                last = np.full(f, np.inf)
+                for _ in range(steps):
+                    at = slice(None) if len(live) == f else live      # no copies for all
+                    dH, dY, dZ = self._refinement_step(A, Bw, sc[at], g[:, at], Y[:, at],
+                                                       Z[:, at] if q else None,
+                                                       Mq[at] if q else None)
+                    H[:, at] += dH
+                    Y[:, at] += dY
+                    if q:
+                        Z[:, at] += dZ
+                    if scale is None:
+                        break
+                    change = (np.abs(dH) / scale[:, None, None]).max(axis=(0, 2))   # (f,)
+                    going = (change > REFINE_TOL / 10) & (change <= 0.5 * last[live])
+                    last[live] = change
+                    live = live[going]
+                    if not len(live):
+                        break
+                out[a:a + f] = H.transpose(1, 0, 2)
+                if scale is not None:
+                    # where the steps stalled above the tolerance the modal factors are too
+                    # inaccurate to converge: a direct solve there (below)
+                    stalled.extend((a + np.flatnonzero(last > REFINE_TOL / 10)).tolist())
+        if scale is not None:
+            # the indices into ``s`` solved directly (for inspection and the route's reason)
+            self.direct = np.asarray(stalled, dtype=int)
+        if stalled:
+            out[stalled] = self._direct(s[stalled], Bw)
         return out
+
+    def _direct(self, s: np.ndarray, Bw: np.ndarray) -> np.ndarray:
+        """(F, p, k): ``C (sI − A)⁻¹ B W`` by one dense LU factorisation per frequency and one
+        step of iterative refinement with it (Golub & Van Loan §3.5.3), the accuracy fallback
+        of :meth:`evaluate_refined` — the cost of a dense solve per frequency, at the
+        frequencies where the refinement by the modal factors stalls."""
+        n = self.A.shape[0]
+        out = np.empty((len(s), self.C.shape[0], Bw.shape[1]), dtype=complex)
+        for j, sj in enumerate(s):
+            M = -self.A.astype(complex)
+            M[np.diag_indices(n)] += sj
+            lu = sla.lu_factor(M, check_finite=False)
+            X = sla.lu_solve(lu, Bw, check_finite=False)
+            X += sla.lu_solve(lu, Bw - M @ X, check_finite=False)
+            out[j] = self.C @ X
+        return out
+
+    def _refinement_step(self, A, Bw: np.ndarray, sc: np.ndarray, g: np.ndarray,
+                         Y: np.ndarray, Z: np.ndarray | None, Mq: np.ndarray | None):
+        """One refinement step at the frequencies ``sc`` (f,) from the iterate ``X = V Y (+
+        S_r Z)``, ``Y`` (r, f, k), ``Z`` (q, f, k): ``(dH, dY, dZ)``, the change of the
+        outputs (p, f, k) and of the modal coordinates, from ``R = B W − (sI − A) X``.
+        ``g`` (r, f, 1) holds ``1/(s − λ)``, ``Mq`` (f, q, q) ``sI − T11``."""
+        r, f, k = Y.shape
+        n, p = Bw.shape[0], self.C.shape[0]
+        X = self._right_times(Y.reshape(r, f * k))                                # (n, f·k)
+        if Z is not None:
+            q = Z.shape[0]
+            X += self.Sr @ Z.reshape(q, f * k)
+        # A X for the real A as a real product with the (re, im) columns of X side by side: a
+        # complex X would make A complex (a copy of A per chunk) and the product complex
+        X = np.ascontiguousarray(X)
+        R = (A @ X.view(np.float64)).view(complex)
+        R -= np.repeat(sc, k)[None, :] * X
+        R.reshape(n, f, k)[...] += Bw[:, None, :]
+        dY = self._left_times_pairs(R).reshape(r, f, k) * g
+        dH = (self.CV @ dY.reshape(r, f * k)).reshape(p, f, k)
+        dZ = None
+        if Z is not None:
+            SR = (self.Sinv_r @ R).reshape(q, f, k).transpose(1, 0, 2)           # (f, q, k)
+            dZ = np.linalg.solve(Mq, SR).transpose(1, 0, 2)                       # (q, f, k)
+            dH += (self.Cr @ dZ.reshape(q, f * k)).reshape(p, f, k)
+        return dH, dY, dZ
 
     def _pair_bases(self):
         """Real bases of the eigenvector factors for the products of the refinement step, or
@@ -1194,6 +1266,7 @@ class ModalForm:
         own error, ~1e-12 of it on the stands)."""
         h = self.evaluate(s)
         F = len(s)
+        self.direct = np.zeros(0, dtype=int)
         spread = np.unique(np.linspace(0, F - 1, min(F, 16)).astype(int))
         # lightly damped poles (ζ < 0.05: elsewhere |s − λ| ≥ |Re λ| bounds the growth by 20)
         # within the span of the grid
@@ -1223,7 +1296,7 @@ class ModalForm:
         # 0.1 Hz by 2.8× (1.2e-10 seen, 3.4e-10 of the output's largest |H| in fact)
         hp = self.evaluate_refined(s[probe])
         if not np.all(np.isfinite(hp)):
-            return self.evaluate_refined(s), True
+            return self.evaluate_refined(s, scale=scale), True
         err = np.max(np.abs(hp - h[probe]) / self._yardsticks(s[probe], h, hp)[None],
                      axis=(1, 2))                                      # per probe
         self.probe_errors = err
@@ -1231,7 +1304,7 @@ class ModalForm:
         if not len(failing):
             return h, False
         if not np.all(np.isin(failing, np.concatenate([near, peaks]))):
-            return self.evaluate_refined(s), True
+            return self.evaluate_refined(s, scale=scale), True
         # only pole probes fail: refine around each of their poles
         err_at = dict(zip(probe.tolist(), err.tolist(), strict=True))
         local = np.zeros(F, dtype=bool)
@@ -1240,7 +1313,7 @@ class ModalForm:
                 radius = 1.5 * abs(s[k] - lk) * err_at[k] / REFINE_TOL
                 local |= np.abs(s - lk) <= radius
         idx = np.flatnonzero(local)
-        h[idx] = self.evaluate_refined(s[idx])
+        h[idx] = self.evaluate_refined(s[idx], scale=scale)
         return h, True
 
 
@@ -1758,6 +1831,10 @@ def _modal_or_schur(sys_: StateSpace, s: np.ndarray, info: dict,
         if refined:
             info["route_reason"] += "; residual refinement where probes differed by more " \
                 f"than {REFINE_TOL:g}"
+            direct = len(getattr(form, "direct", ()))
+            if direct:
+                info["route_reason"] += (f", dense LU solves at {direct} frequencies where the "
+                                         "refinement stalled")
         return h, "modal+refined" if refined else "modal"
     info["route_reason"] += (f"; the modal split failed ({form.q} eigenvalues with condition "
                              f"> {EIGEN_CONDITION_LIMIT:g}), so the Schur route ran")

@@ -1,0 +1,174 @@
+"""Accuracy sweep: the automatic frequency response on model variants no test was tuned on,
+against dense LU solves.
+
+Cases (all new draws; none is a benchmark family or a test model):
+
+* random-coupled bodies (benchmarks/models.py ``random_bodies``), 4–20 bodies, seeds
+  ``--seed`` … ``--seed + --cases − 1``, in six variants taken in turn: as the family; damping
+  ×0.01 (ζ down to about 1e-4); damping ×20 (overdamped modes); coupling stiffnesses
+  10⁴–10⁹ N/m; free-floating (no ground bushings: rigid-body modes and mechanisms); masses
+  1–5 000 kg with damping ×0.1.  Outputs alternate acceleration, displacement, velocity.
+* every library model with inputs and outputs, twice, each positive float parameter scaled by
+  a factor drawn from 0.6–1.6.
+
+Each case runs on two grids, 2 000 frequencies 0.1–60 Hz (linear) and 1 500 frequencies
+0.01–300 Hz (logarithmic).  The error is the largest over the grid of ``|H − H_ref|``
+relative to the output's largest ``|H_ref|`` (the measure of the 1e-9 goal of
+docs/performance.md), with ``H_ref`` one dense LU solve per frequency.  Where it exceeds
+1e-10, the line adds the reference's own uncertainty there: the difference between the
+dense solve and the same solve after one step of iterative refinement, and python-control
++ slycot's result against the refined solve.  A railrig error of the size of those is the
+conditioning of the problem, not of the route.  Where it exceeds 5e-10 and mpmath is
+installed (it is not a dependency: ``pip install mpmath``), the line after it gives the three
+errors against a 40-digit solve (mpmath's LU) at the frequency and input column of railrig's
+largest error against the refined solve.
+
+Run: ``.venv/bin/python benchmarks/accuracy.py [--cases 24] [--seed 1000]`` (about 4 minutes
+for the defaults, one BLAS thread).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import control
+import numpy as np
+from models import dense, random_bodies, row_error
+
+import railrig
+from railrig import library
+from railrig.analysis.frequency import frequency_response
+
+#: the six variants of the random-coupled bodies, taken in turn
+VARIANTS = [("family", {}),
+            ("damping x0.01", {"damping_scale": 0.01}),
+            ("damping x20", {"damping_scale": 20.0}),
+            ("stiffness 1e4-1e9", {"stiffness_exponents": (4.0, 9.0)}),
+            ("free-floating", {"grounded": False}),
+            ("masses 1-5000 kg", {"mass_range": (1.0, 5000.0), "damping_scale": 0.1})]
+GRIDS = {"lin 0.1-60 Hz": np.linspace(0.1, 60.0, 2000),
+         "log 0.01-300 Hz": np.logspace(-2.0, np.log10(300.0), 1500)}
+#: errors above this get the reference's own uncertainty printed beside them
+EXPLAIN_ABOVE = 1e-10
+#: and above this a 40-digit solve at the worst point (when mpmath is installed)
+EXACT_ABOVE = 5e-10
+
+
+def cases(n_cases: int, seed: int):
+    """(label, builder) of every case."""
+    out = []
+    for k in range(n_cases):
+        rng = np.random.default_rng(seed + k)
+        nb = int(rng.integers(4, 21))
+        name, kw = VARIANTS[k % len(VARIANTS)]
+        out.append((f"bodies {seed + k} ({name})",
+                    lambda rng=rng, nb=nb, kw=kw: random_bodies(
+                        nb, int(round(4.4 * nb)), min(4, nb), min(6, nb), rng=rng,
+                        output_kinds=("acceleration", "displacement", "velocity"), **kw)))
+    rng = np.random.default_rng(seed)
+    for name in library.names():
+        for rep in range(2):
+            params = {p: v * float(rng.uniform(0.6, 1.6))
+                      for p, v in library.defaults(name).items()
+                      if isinstance(v, float) and v > 0}
+            out.append((f"{name} varied {rep + 1}",
+                        lambda name=name, params=params: library.build(name, **params)))
+    return out
+
+
+def refined_dense(sys_, f):
+    """``dense`` with one step of iterative refinement per frequency, (output, input, f)."""
+    n = sys_.n_states
+    out = np.empty((len(sys_.outputs), len(sys_.inputs), len(f)), dtype=complex)
+    for k, fk in enumerate(f):
+        s = 2j * np.pi * fk
+        M = s * np.eye(n) - sys_.A
+        X = np.linalg.solve(M, sys_.B)
+        X = X + np.linalg.solve(M, sys_.B - M @ X)
+        out[:, :, k] = sys_.C @ X + sys_.D + s * sys_.D1
+    return out
+
+
+def peer(sys_, f):
+    """python-control + slycot's response (with the ``s D1`` term), (output, input, f)."""
+    h = control.ss(sys_.A, sys_.B, sys_.C, sys_.D).frequency_response(2 * np.pi * f).complex
+    h = np.asarray(h).reshape(len(sys_.outputs), len(sys_.inputs), len(f))
+    return h + (2j * np.pi * f)[None, None, :] * sys_.D1[:, :, None]
+
+
+def exact_errors(sys_, f, results, ref2):
+    """The errors of each of ``results`` (name → (output, input, f) array) against a 40-digit
+    solve (mpmath) at the frequency and input of the first one's largest error against
+    ``ref2``, relative to each output's largest ``|ref2|``; ``None`` without mpmath."""
+    try:
+        import mpmath
+    except ImportError:
+        return None
+    scale = np.abs(ref2).max(axis=(1, 2))
+    first = next(iter(results.values()))
+    _, i, k = np.unravel_index(np.argmax(np.abs(first - ref2) / scale[:, None, None]),
+                               first.shape)
+    n = sys_.n_states
+    with mpmath.workdps(40):
+        s = mpmath.mpc(0, 2 * mpmath.pi * mpmath.mpf(float(f[k])))
+        M = mpmath.matrix(n, n)
+        for a in range(n):
+            for b in range(n):
+                M[a, b] = (s if a == b else 0) - mpmath.mpf(float(sys_.A[a, b]))
+        x = mpmath.lu_solve(M, mpmath.matrix([mpmath.mpf(float(v)) for v in sys_.B[:, i]]))
+        y = np.array([complex(mpmath.fsum(mpmath.mpf(float(sys_.C[o, b])) * x[b]
+                                          for b in range(n)))
+                      for o in range(len(sys_.outputs))])
+    y = y + sys_.D[:, i] + 2j * np.pi * f[k] * sys_.D1[:, i]
+    return f[k], sys_.inputs[i], {name: float(np.max(np.abs(h[:, i, k] - y) / scale))
+                                  for name, h in results.items()}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", type=int, default=24, help="random-coupled cases")
+    ap.add_argument("--seed", type=int, default=1000)
+    args = ap.parse_args()
+    print(f"machine: {os.uname().machine}, {os.cpu_count()} cores; "
+          f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}")
+    print(f"{'case':44s} {'states':>6s} {'grid':16s} {'route':14s} {'err':>8s}   "
+          "dense vs refined, p-c vs refined (where err > 1e-10)")
+    worst, above, n_runs, t0 = 0.0, [], 0, time.perf_counter()
+    worst_exact = 0.0
+    for label, build in cases(args.cases, args.seed):
+        sys_ = railrig.state_space(build())
+        if not sys_.inputs or not sys_.outputs:
+            continue
+        for grid, f in GRIDS.items():
+            frf = frequency_response(sys_, f)
+            ref = dense(sys_, f)
+            err = row_error(frf.values, ref)
+            n_runs += 1
+            worst = max(worst, err)
+            extra = ""
+            if err > EXPLAIN_ABOVE:
+                ref2 = refined_dense(sys_, f)
+                extra = (f"   {row_error(ref, ref2):.1e}, {row_error(peer(sys_, f), ref2):.1e}"
+                         f" (railrig vs refined {row_error(frf.values, ref2):.1e})")
+            if err > 1e-9:
+                above.append(f"{label} [{grid}]")
+            print(f"{label:44s} {sys_.n_states:6d} {grid:16s} {frf.method:14s} {err:8.1e}{extra}",
+                  flush=True)
+            if err > EXACT_ABOVE:
+                exact = exact_errors(sys_, f, {"railrig": frf.values, "dense": ref,
+                                               "refined": ref2}, ref2)
+                if exact is not None:
+                    fk, inp, errs = exact
+                    print(f"{'':44s} against 40 digits at {fk:.4g} Hz, input {inp}: "
+                          + ", ".join(f"{k} {v:.1e}" for k, v in errs.items()), flush=True)
+                    worst_exact = max(worst_exact, errs["railrig"])
+    print(f"{n_runs} responses in {time.perf_counter() - t0:.0f} s; largest error {worst:.1e}; "
+          f"above 1e-9: {len(above)}{' (' + ', '.join(above) + ')' if above else ''}")
+    if worst_exact:
+        print(f"largest railrig error against the 40-digit solves: {worst_exact:.1e}")
+
+
+if __name__ == "__main__":
+    main()
