@@ -419,3 +419,45 @@ def test_free_response_of_modes_no_input_reaches():
     ref = np.stack([C @ sla.expm(A * t[k]) @ x0 for k in at], axis=1)
     peak = np.abs(ref).max(axis=1, keepdims=True)
     assert np.max(np.abs(y[:, at] - ref) / peak) < 1e-9
+
+
+def _stable_and_unstable_oscillator(coupling):
+    """Two uncoupled oscillators, one decaying (2 Hz, ζ = 0.05) and one growing (1 Hz, ζ =
+    −0.15: Re λ = +0.94 1/s), the input reaching the second only through ``coupling``, one
+    output seeing both displacements."""
+    from railrig.equations.statespace import StateSpace
+
+    def block(f, zeta):
+        w = 2 * np.pi * f
+        return np.array([[0.0, 1.0], [-w * w, -2.0 * zeta * w]])
+
+    A = sla.block_diag(block(2.0, 0.05), block(1.0, -0.15))
+    B = np.array([[0.0], [1.0], [0.0], [coupling]])
+    C = np.array([[1.0, 0.0, 1.0, 0.0]])
+    return StateSpace(A, B, C, np.zeros((1, 1)), ("x1", "v1", "x2", "v2"), ("u",), ("y",))
+
+
+def test_weakly_driven_unstable_mode_is_kept_and_warned_about():
+    """A growing mode reached by the input at 1e-15 of the decaying one: by the decay bound
+    ``|w b| |c v| / |Re λ|`` the modal route pruned it as rounding, but over 40 s it grows by
+    e^37.7 and dominates the output (1e-15 × 2e16).  The bound of a growing mode is its
+    response over the record, ``expm1(Re λ T)/Re λ``; the route keeps the mode, matches
+    scipy.signal.lsim (linear interpolation of the input: the same first-order hold) to 1e-9
+    of the output's peak (measured 3e-14), and warns that the system is unstable."""
+    from railrig.analysis.timeresp import GrowthWarning
+
+    sys_ = _stable_and_unstable_oscillator(1e-15)
+    t = np.arange(4001) * 0.01
+    u = np.sin(2 * np.pi * 0.7 * t)
+    with pytest.warns(GrowthWarning, match=r"Re λ = 0\.94"):
+        res = simulate(sys_, t, {"u": u})
+    y = res.data["y"].values
+    _, ref, _ = sps.lsim((sys_.A, sys_.B, sys_.C, sys_.D), u, t)
+    peak = np.abs(ref).max()
+    _, alone, _ = sps.lsim((sys_.A, sys_.B * [[1], [1], [0], [0]], sys_.C, sys_.D), u, t)
+    assert peak > 50 * np.abs(alone).max()   # the growing mode dominates: a real test
+    assert np.max(np.abs(y - ref)) < 1e-9 * peak
+    # a stable system says nothing (warnings are errors in this suite)
+    stable = _stable_and_unstable_oscillator(1e-15)
+    stable.A[3, 3] = -stable.A[3, 3]
+    simulate(stable, t, {"u": u})

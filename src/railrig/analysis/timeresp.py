@@ -57,6 +57,7 @@ from .signals import Sampled, Signal
 __all__ = [
     "DiscreteStateSpace", "TimeResponse", "discretize", "simulate", "simulate_stream",
     "initial_condition", "mode_initial_condition", "discrete_frequency_response", "modal_gains",
+    "GrowthWarning", "GROWTH_WARNING",
 ]
 
 #: Whether the output stage of :func:`simulate` runs in a second thread (default: on machines
@@ -307,7 +308,7 @@ class ModalRecursion:
     SCAN = 16  # samples per block of the two-level diagonal-mode scan
 
     def __init__(self, sys_: StateSpace, h: float, method: str, oo: list[int],
-                 x0: np.ndarray | None = None):
+                 x0: np.ndarray | None = None, duration: float | None = None):
         self.ok = False
         bal = balanced(sys_)
         self.sc = balancing_scale(sys_.A)
@@ -325,6 +326,7 @@ class ModalRecursion:
         if q:
             # block: ξ = Sinv_r x_b ; modes: z = Wx x_b
             T11 = basis.T11
+            self.T11 = T11
             self.Wr = basis.Sinv_r
             self.Cr = bal.C[oo] @ basis.Sr
             ss_r = StateSpace(T11, self.Wr @ bal.B, self.Cr, np.zeros((len(oo), bal.B.shape[1])),
@@ -355,16 +357,28 @@ class ModalRecursion:
         # largest output can carry all of a small one
         wb = np.abs(Wd @ bal.B).max(axis=1) if bal.B.size else np.zeros(len(lamd))
         cv = np.abs(bal.C[oo] @ Vd) if len(oo) else np.zeros((0, len(lamd)))
+        # what a unit input makes of mode i at most: ∫₀^∞ |e^{λτ}| dτ = 1/|Re λ| for a decaying
+        # mode; a growing one (Re λ > 0, an unstable system) reaches ∫₀^T e^{Re λ τ} dτ =
+        # expm1(Re λ T)/Re λ over a record of length T, and e^{Re λ T} from x0 — with the
+        # decay bound alone a weakly excited unstable mode was pruned and the growth it
+        # dominates the record with lost (exponent capped at 200: a mode growing by e²⁰⁰ is
+        # kept, and others below 1e-13 of it are rounding beside it)
+        growth = np.ones(len(lamd))
         with np.errstate(divide="ignore"):
-            bound = (wb / np.maximum(np.abs(lamd.real), 1e-300 + 1e-12 * np.abs(lamd)))[
-                None, :] * cv                                               # (p, modes)
+            gain = 1.0 / np.maximum(np.abs(lamd.real), 1e-300 + 1e-12 * np.abs(lamd))
+            if duration is not None:
+                up = lamd.real > 0
+                st = np.minimum(lamd.real[up] * duration, 200.0)
+                growth[up] = np.exp(st)
+                gain[up] = np.maximum(gain[up], np.expm1(st) / lamd.real[up])
+            bound = (wb * gain)[None, :] * cv                               # (p, modes)
         top = bound.max(axis=1, initial=0.0)[:, None]
         seen = np.any((bound >= 1e-13 * top) & (top > 0), axis=0)
         if x0 is not None and np.any(x0):
             # the free response from x0: mode i contributes |w_i x0| |C v_i| at most, which
             # the input bound does not see (a mode no input reaches, started by x0 — its
             # output would be lost); pruned on the same rounding level of its own kind
-            free = np.abs(Wd @ (np.asarray(x0, dtype=float) / self.sc))[None, :] * cv
+            free = (np.abs(Wd @ (np.asarray(x0, dtype=float) / self.sc)) * growth)[None, :] * cv
             top_x = free.max(axis=1, initial=0.0)[:, None]
             seen |= np.any((free >= 1e-13 * top_x) & (top_x > 0), axis=0)
         keep &= seen
@@ -557,6 +571,39 @@ def _run(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_states, out=
         yield item
 
 
+class GrowthWarning(RailrigWarning):
+    """The system is unstable and the response grows over the record (see
+    :func:`simulate`)."""
+
+
+#: Growth over the record, ``e^{Re λ T}``, above which :func:`simulate` warns (e: an unstable
+#: mode that grows by less shows as little more than a slow drift over the record)
+GROWTH_WARNING = float(np.e)
+
+
+def _warn_growth(sys_: StateSpace, lam, T11, Phi, h: float, duration: float) -> None:
+    """A :class:`GrowthWarning` when a mode that shows in the outputs grows by more than
+    ``GROWTH_WARNING`` over the record: from the kept modes ``lam`` and the split-off block
+    ``T11`` of the modal recursion, or from the eigenvalues μ of the transition matrix
+    ``Phi`` of the dense one (``Re λ = ln|μ| / h``)."""
+    if Phi is not None:
+        rates = np.log(np.abs(np.linalg.eigvals(Phi)) + 1e-300) / h
+    else:
+        rates = lam.real if lam is not None and len(lam) else np.zeros(0)
+        if T11 is not None:
+            rates = np.concatenate([rates, np.linalg.eigvals(T11).real])
+    if not len(rates):
+        return
+    worst = float(rates.max())
+    if worst * duration > np.log(GROWTH_WARNING):
+        warnings.warn(
+            f"system '{sys_.name}' is unstable: a mode with Re λ = {worst:.4g} 1/s shows in "
+            f"the outputs, so the response grows by up to e^{worst * duration:.3g} over the "
+            f"{duration:.4g} s record (and so do the rounding errors relative to where it "
+            "started); see railrig.equations.spectrum for the eigenvalues", GrowthWarning,
+            stacklevel=4)
+
+
 def _run_chunks(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_states, out=None,
                 submit=None):
     """See :func:`_run`; with ``out`` (p, n_steps) the outputs of every chunk are written into
@@ -574,7 +621,8 @@ def _run_chunks(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_state
     C, D, D1 = sys_.C[oo], sys_.D[oo], sys_.D1[oo]
     need_rate = bool(np.any(D1))
     has_d = bool(np.any(D))
-    rec = None if want_states or n == 0 else ModalRecursion(sys_, h, method, oo, x)
+    duration = h * (n_steps - 1)
+    rec = None if want_states or n == 0 else ModalRecursion(sys_, h, method, oo, x, duration)
     use_modal = rec is not None and rec.ok
     if use_modal:
         driven = sorted(sources)
@@ -590,6 +638,9 @@ def _run_chunks(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_state
     else:
         dense = discretize(sys_, h, method)
         kick_x = {k: sys_.B @ v for k, v in kicks.items()}
+    if n:
+        _warn_growth(sys_, rec.lam if use_modal else None, (rec.T11 if rec.q else None)
+                     if use_modal else None, None if use_modal else dense.Phi, h, duration)
     for a in range(0, n_steps, chunk):
         b = min(n_steps, a + chunk)
         look = b < n_steps
