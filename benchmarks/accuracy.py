@@ -23,8 +23,15 @@ installed (it is not a dependency: ``pip install mpmath``), the line after it gi
 errors against a 40-digit solve (mpmath's LU) at the frequency and input column of railrig's
 largest error against the refined solve.
 
-Run: ``.venv/bin/python benchmarks/accuracy.py [--cases 24] [--seed 1000]`` (about 4 minutes
-for the defaults, one BLAS thread).
+``--time`` checks ``simulate`` on the same cases instead: 4 000 steps of 1 ms, a sine of
+random frequency (0.5–20 Hz) and phase on every input, against the exact first-order-hold
+recursion in extended precision (benchmarks/reference.py), per output relative to its peak
+(outputs with a rate feed-through ``D1`` left out: the reference has none).  An unstable case
+(a :class:`~railrig.analysis.timeresp.GrowthWarning`) is listed with its warning and left out
+of the largest error: its relative accuracy is not defined by the method alone.
+
+Run: ``.venv/bin/python benchmarks/accuracy.py [--cases 24] [--seed 1000] [--time]`` (about 4
+minutes for the defaults, one BLAS thread).
 """
 
 from __future__ import annotations
@@ -32,14 +39,17 @@ from __future__ import annotations
 import argparse
 import os
 import time
+import warnings
 
 import control
 import numpy as np
 from models import dense, random_bodies, row_error
+from reference import extended_precision_foh
 
 import railrig
 from railrig import library
 from railrig.analysis.frequency import frequency_response
+from railrig.analysis.timeresp import GrowthWarning, simulate
 
 #: the six variants of the random-coupled bodies, taken in turn
 VARIANTS = [("family", {}),
@@ -126,13 +136,50 @@ def exact_errors(sys_, f, results, ref2):
                                   for name, h in results.items()}
 
 
+def time_sweep(all_cases, seed: int, steps: int = 4000, h: float = 1e-3) -> None:
+    """``simulate`` on every case against the extended-precision recursion (see --time)."""
+    print(f"{'case':44s} {'states':>6s} {'err':>8s}   (per output relative to its peak)")
+    worst, n_runs, t0 = 0.0, 0, time.perf_counter()
+    t = h * np.arange(steps)
+    for label, build in all_cases:
+        sys_ = railrig.state_space(build())
+        seen = ~np.any(sys_.D1 != 0, axis=1)
+        if not sys_.inputs or not seen.any():
+            continue
+        rng = np.random.default_rng(seed + n_runs)
+        m = len(sys_.inputs)
+        U = np.sin(2 * np.pi * rng.uniform(0.5, 20.0, m)[None, :] * t[:, None]
+                   + rng.uniform(0.0, 2 * np.pi, m)[None, :])
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", GrowthWarning)
+            res = simulate(sys_, t, {name: U[:, j] for j, name in enumerate(sys_.inputs)})
+        got = np.column_stack([res[o] for o in sys_.outputs])
+        ref = extended_precision_foh(sys_, U, h)
+        peak = np.abs(ref).max(axis=0)
+        peak[peak == 0] = 1.0
+        err = float((np.abs(got - ref) / peak)[:, seen].max())
+        n_runs += 1
+        grow = [str(w.message) for w in caught if issubclass(w.category, GrowthWarning)]
+        if grow:
+            print(f"{label:44s} {sys_.n_states:6d} {err:8.1e}   unstable, left out: {grow[0]}")
+            continue
+        worst = max(worst, err)
+        print(f"{label:44s} {sys_.n_states:6d} {err:8.1e}", flush=True)
+    print(f"{n_runs} time responses in {time.perf_counter() - t0:.0f} s; largest error of the "
+          f"stable ones {worst:.1e}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=24, help="random-coupled cases")
     ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--time", action="store_true", help="check simulate instead (see above)")
     args = ap.parse_args()
     print(f"machine: {os.uname().machine}, {os.cpu_count()} cores; "
           f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}")
+    if args.time:
+        time_sweep(cases(args.cases, args.seed), args.seed)
+        return
     print(f"{'case':44s} {'states':>6s} {'grid':16s} {'route':14s} {'err':>8s}   "
           "dense vs refined, p-c vs refined (where err > 1e-10)")
     worst, above, n_runs, t0 = 0.0, [], 0, time.perf_counter()
