@@ -1,5 +1,11 @@
 """Independent references used as test oracles by the tests and by ``benchmarks/``.
 
+``extended_precision_response``
+    ``C (sI − A)⁻¹ B`` at one complex frequency by Gaussian elimination with partial pivoting
+    in ``numpy.clongdouble`` (64-bit significand on x86-64, 11 more bits than double):
+    next to a nearly undamped pole, where every double-precision route (a dense LU solve
+    included) is only good to ~1e-9 of the response's peak, this one is good to ~1e-12.
+
 ``extended_precision_foh``
     The exact first-order-hold recursion ``x_{k+1} = Φ x_k + Γ0 u_k + Γ1 (u_{k+1} − u_k)``,
     ``y_k = C x_k + D u_k`` evaluated in ``numpy.longdouble`` (64-bit significand on x86-64):
@@ -45,3 +51,24 @@ def extended_precision_foh(sys_, U: np.ndarray, h: float) -> np.ndarray:
         if k + 1 < len(U):
             x = Phi @ x + G0 @ U[k] + G1 @ (U[k + 1] - U[k])
     return Y.astype(float)
+
+
+def extended_precision_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, s: complex
+                                ) -> np.ndarray:
+    """``C (sI − A)⁻¹ B`` (p, m) in extended precision (see the module), returned as complex."""
+    ld = np.clongdouble
+    n = A.shape[0]
+    M = -np.asarray(A).astype(ld)
+    M[np.diag_indices(n)] += ld(complex(s))
+    X = np.asarray(B).astype(ld).copy()
+    for j in range(n):                          # elimination with partial pivoting
+        p = j + int(np.argmax(np.abs(M[j:, j])))
+        if p != j:
+            M[[j, p]] = M[[p, j]]
+            X[[j, p]] = X[[p, j]]
+        f = M[j + 1:, j] / M[j, j]
+        M[j + 1:, j:] -= f[:, None] * M[j, j:][None, :]
+        X[j + 1:] -= f[:, None] * X[j][None, :]
+    for j in range(n - 1, -1, -1):              # back substitution
+        X[j] = (X[j] - M[j, j + 1:] @ X[j + 1:]) / M[j, j]
+    return (np.asarray(C).astype(ld) @ X).astype(complex)

@@ -337,8 +337,12 @@ def test_refinement_probe_triggers_and_improves(monkeypatch):
     monkeypatch.setattr(fr, "REFINE_TOL", 1e-14)
     h, refined = form.evaluate_auto(s)
     assert refined
-    # measured 1.2e-11 → 3.0e-12; the refined error must not be worse
-    assert _row_error(np.transpose(h, (1, 2, 0)), dense) <= e_plain
+    # measured 1.2e-11 → 3.0e-12 (SkylakeX kernels).  A tolerance of 1e-14 is below what any
+    # double-precision route reaches on this non-normal system, so the refinement stalls and
+    # the frequencies are solved by dense LU: not worse than the plain sum beyond the rounding
+    # in which two dense solves differ here (Haswell kernels: plain 5.43e-12, refined and
+    # solved 5.53e-12 against the dense route's values; 1e-12 leaves a margin of 10)
+    assert _row_error(np.transpose(h, (1, 2, 0)), dense) <= e_plain + 1e-12
     monkeypatch.setattr(fr, "REFINE_TOL", 3e-10)
     # corrupt only the u2 channels by 1e-8 of their own size (1e-14 of the largest |H|):
     # the per-input scaling of the probe's combinations must still see it

@@ -514,34 +514,39 @@ def _next_to_longitudinal_mode(offset_hz):
 
 
 def test_refinement_iterates_next_to_a_nearly_undamped_mode():
-    """0.3 mHz from the coach's 1.05 Hz mode one refinement step leaves 1.1e-9 of the output's
-    largest |H| (against a refined dense solve; the plain sum 5e-9): the relative error of the
-    modal factors there makes refinement converge slowly.  The automatic route refines on
-    until the change stops halving, and solves directly where it stalls above REFINE_TOL/10:
-    within the 1e-9 goal everywhere."""
+    """0.3 mHz from the coach's 1.05 Hz mode one refinement step leaves about 1e-9 of the
+    output's largest |H| (the plain sum 5e-9): the relative error of the modal factors there
+    makes refinement converge slowly.  The automatic route refines on until the change stops
+    halving, and solves directly where it stalls above REFINE_TOL/10: within the 1e-9 goal.
+    Reference: the response in extended precision (tests/oracles.py) — at that point a dense
+    LU solve in double precision, refined once, is itself 4e-10 to 1e-9 off it depending on
+    the BLAS kernels (measured against 40-digit arithmetic), so it cannot judge 1e-9 there."""
+    from oracles import extended_precision_response
+
     sys_, f, k = _next_to_longitudinal_mode(3e-4)
     s = 2j * np.pi * f
-    ref = _dense(sys_, s, refine=True)
+    ref = np.stack([extended_precision_response(sys_.A, sys_.B, sys_.C, sk) for sk in s])
     scale = np.abs(ref).max(axis=(0, 2))
     frf = frequency_response(sys_, f)
     out = np.transpose(frf.values, (2, 0, 1)) - sys_.D[None] - s[:, None, None] * sys_.D1[None]
     err = (np.abs(out - ref) / scale[None, :, None]).max(axis=(1, 2))
-    # the goal; the dense reference is within ~1e-10 of 40-digit arithmetic next to such a
-    # pole (measured with mpmath on the coach on the servo-hydraulic stand)
+    # the goal (measured 1.6e-10 at that point with the SkylakeX kernels, 6.3e-10 with
+    # Prescott's: the direct solve's own rounding there)
     assert err.max() <= 1e-9
     # the case is a real test: one step alone misses there by more than the refinement
     # tolerance (measured 1.1e-9, 3.7 times REFINE_TOL)
-    form, bal = fr.modal_form(sys_)
+    form, _ = fr.modal_form(sys_)
     one = form.evaluate_refined(s[k:k + 1])[0]
-    ref_b = _dense(bal, s[k:k + 1], refine=True)[0]
-    assert (np.abs(one - ref_b) / scale[:, None]).max() > fr.REFINE_TOL
+    assert (np.abs(one - ref[k]) / scale[:, None]).max() > fr.REFINE_TOL
 
 
 def test_stalled_refinement_falls_back_to_direct_solves(monkeypatch):
     """Steps that make no progress (each changing the outputs by as much as the one before)
     stop after the second, and where the change is still above REFINE_TOL/10 the frequency is
-    solved by a dense LU factorisation with one refinement step instead; frequencies whose
-    first change is below it are left as they are."""
+    solved by a dense LU factorisation with extended-precision residuals instead;
+    frequencies whose first change is below it are left as they are."""
+    from oracles import extended_precision_response
+
     sys_, f, k = _next_to_longitudinal_mode(3e-4)
     s = 2j * np.pi * f
     form, bal = fr.modal_form(sys_)
@@ -560,9 +565,10 @@ def test_stalled_refinement_falls_back_to_direct_solves(monkeypatch):
     stalled = np.flatnonzero(change > fr.REFINE_TOL / 10)
     assert 0 in stalled and 2 not in stalled          # next to the pole, and 30 Hz
     np.testing.assert_array_equal(form.direct, stalled)
-    ref = _dense(bal, s[at], refine=True)
-    # the same LU algorithm (LAPACK getrf/getrs) on the same matrix: rounding only
-    assert (np.abs(out[stalled] - ref[stalled]) / scale[None, :, None]).max() <= 1e-12
+    ref = np.stack([extended_precision_response(bal.A, bal.B, bal.C, sk) for sk in s[at]])
+    # LU with extended-precision residuals: measured 7–9e-13 of the output's largest |H| next
+    # to the pole on four BLAS kernel sets (a double-precision dense solve: 4e-10–1e-9)
+    assert (np.abs(out[stalled] - ref[stalled]) / scale[None, :, None]).max() <= 1e-11
     # the others keep the refined value of the steps
     kept = np.setdiff1d(np.arange(len(at)), stalled)
     np.testing.assert_allclose(out[kept], (form.evaluate(s[at]) + first)[kept], rtol=0,

@@ -124,6 +124,12 @@ SAFETY_PROBES = 4
 #: the refined sets of benchmarks/accuracy.py's model variants took 1–3 steps, 4 once,
 #: before the change fell below REFINE_TOL/10 or stopped halving
 REFINE_STEPS = 4
+#: Refinement steps (extended-precision residuals) of the direct-solve fallback
+#: (ModalForm._direct): 0.3 mHz from the coach's 1.05 Hz mode the first took the error from
+#: 3.2e-9 to 8.8e-13 of the output's largest |H| and the second changed it by less than
+#: 1e-13 (measured with four BLAS kernel sets); two for matrices conditioned worse
+DIRECT_STEPS = 2
+_EPS = np.finfo(float).eps
 #: Largest cost of the peak probes (:meth:`ModalForm.evaluate_auto`), as a share of the plain
 #: modal sum's GEMM: a probe refines every input column at one frequency, ~8 n² m real
 #: operations against 4 F r p m for the sum, so a small model (n = 64, 2 000 frequencies,
@@ -988,19 +994,35 @@ class ModalForm:
         return out
 
     def _direct(self, s: np.ndarray, Bw: np.ndarray) -> np.ndarray:
-        """(F, p, k): ``C (sI − A)⁻¹ B W`` by one dense LU factorisation per frequency and one
-        step of iterative refinement with it (Golub & Van Loan §3.5.3), the accuracy fallback
-        of :meth:`evaluate_refined` — the cost of a dense solve per frequency, at the
-        frequencies where the refinement by the modal factors stalls."""
+        """(F, p, k): ``C (sI − A)⁻¹ B W`` by one dense LU factorisation per frequency and
+        iterative refinement with residuals in extended precision (``numpy.clongdouble``,
+        64-bit significand on x86-64), the accuracy fallback of :meth:`evaluate_refined` —
+        the cost of a dense solve per frequency (the residual products are n² per column),
+        at the frequencies where the refinement by the modal factors stalls.
+
+        Residuals in working precision would leave the error of a dense solve itself, which
+        next to a nearly undamped pole is 4e-10–1e-9 of the output's largest |H| (0.3 mHz from
+        the coach's 1.05 Hz mode, depending on the BLAS kernels); with extended-precision
+        residuals the iteration converges to the working precision whenever ``cond · eps``
+        is well below 1 (Higham, *Accuracy and Stability of Numerical Algorithms*, 2nd ed.,
+        SIAM 2002, §12.1, Thm. 12.1).  ``DIRECT_STEPS`` steps, fewer once a correction is below
+        the rounding of the solution."""
         n = self.A.shape[0]
+        ld = np.clongdouble
         out = np.empty((len(s), self.C.shape[0], Bw.shape[1]), dtype=complex)
+        A_ld, B_ld, C_ld = (np.asarray(X).astype(ld) for X in (self.A, Bw, self.C))
         for j, sj in enumerate(s):
             M = -self.A.astype(complex)
             M[np.diag_indices(n)] += sj
             lu = sla.lu_factor(M, check_finite=False)
-            X = sla.lu_solve(lu, Bw, check_finite=False)
-            X += sla.lu_solve(lu, Bw - M @ X, check_finite=False)
-            out[j] = self.C @ X
+            X = sla.lu_solve(lu, Bw, check_finite=False).astype(ld)
+            for _ in range(DIRECT_STEPS):
+                R = B_ld - (ld(complex(sj)) * X - A_ld @ X)
+                dX = sla.lu_solve(lu, R.astype(complex), check_finite=False)
+                X += dX.astype(ld)
+                if np.abs(dX).max(initial=0.0) <= _EPS * float(np.abs(X).max(initial=0.0)):
+                    break
+            out[j] = (C_ld @ X).astype(complex)
         return out
 
     def _refinement_step(self, A, Bw: np.ndarray, sc: np.ndarray, g: np.ndarray,
