@@ -18,10 +18,11 @@ docs/performance.md), with ``H_ref`` one dense LU solve per frequency.  Where it
 1e-10, the line adds the reference's own uncertainty there: the difference between the
 dense solve and the same solve after one step of iterative refinement, and python-control
 + slycot's result against the refined solve.  A railrig error of the size of those is the
-conditioning of the problem, not of the route.  Where it exceeds 5e-10 and mpmath is
-installed (it is not a dependency: ``pip install mpmath``), the line after it gives the three
-errors against a 40-digit solve (mpmath's LU) at the frequency and input column of railrig's
-largest error against the refined solve.
+conditioning of the problem, not of the route.  Where it exceeds 5e-10, the line after it
+gives the three errors against a solve in extended precision (Gaussian elimination in
+``numpy.clongdouble``, benchmarks/reference.py; within 3e-17 of 40-digit arithmetic next to the
+coach's nearly undamped 1.05 Hz mode) at the frequency of railrig's largest error against the
+refined solve, all input columns.
 
 ``--time`` checks ``simulate`` on the same cases instead: 4 000 steps of 1 ms, a sine of
 random frequency (0.5–20 Hz) and phase on every input, against the exact first-order-hold
@@ -44,7 +45,7 @@ import warnings
 import control
 import numpy as np
 from models import dense, random_bodies, row_error
-from reference import extended_precision_foh
+from reference import extended_precision_foh, extended_precision_response
 
 import railrig
 from railrig import library
@@ -62,7 +63,7 @@ GRIDS = {"lin 0.1-60 Hz": np.linspace(0.1, 60.0, 2000),
          "log 0.01-300 Hz": np.logspace(-2.0, np.log10(300.0), 1500)}
 #: errors above this get the reference's own uncertainty printed beside them
 EXPLAIN_ABOVE = 1e-10
-#: and above this a 40-digit solve at the worst point (when mpmath is installed)
+#: and above this an extended-precision solve at the worst frequency
 EXACT_ABOVE = 5e-10
 
 
@@ -109,31 +110,17 @@ def peer(sys_, f):
 
 
 def exact_errors(sys_, f, results, ref2):
-    """The errors of each of ``results`` (name → (output, input, f) array) against a 40-digit
-    solve (mpmath) at the frequency and input of the first one's largest error against
-    ``ref2``, relative to each output's largest ``|ref2|``; ``None`` without mpmath."""
-    try:
-        import mpmath
-    except ImportError:
-        return None
+    """The errors of each of ``results`` (name → (output, input, f) array) against the
+    extended-precision solve at the frequency of the first one's largest error against
+    ``ref2``, relative to each output's largest ``|ref2|``: ``(frequency, errors)``."""
     scale = np.abs(ref2).max(axis=(1, 2))
     first = next(iter(results.values()))
-    _, i, k = np.unravel_index(np.argmax(np.abs(first - ref2) / scale[:, None, None]),
-                               first.shape)
-    n = sys_.n_states
-    with mpmath.workdps(40):
-        s = mpmath.mpc(0, 2 * mpmath.pi * mpmath.mpf(float(f[k])))
-        M = mpmath.matrix(n, n)
-        for a in range(n):
-            for b in range(n):
-                M[a, b] = (s if a == b else 0) - mpmath.mpf(float(sys_.A[a, b]))
-        x = mpmath.lu_solve(M, mpmath.matrix([mpmath.mpf(float(v)) for v in sys_.B[:, i]]))
-        y = np.array([complex(mpmath.fsum(mpmath.mpf(float(sys_.C[o, b])) * x[b]
-                                          for b in range(n)))
-                      for o in range(len(sys_.outputs))])
-    y = y + sys_.D[:, i] + 2j * np.pi * f[k] * sys_.D1[:, i]
-    return f[k], sys_.inputs[i], {name: float(np.max(np.abs(h[:, i, k] - y) / scale))
-                                  for name, h in results.items()}
+    k = int(np.unravel_index(np.argmax(np.abs(first - ref2) / scale[:, None, None]),
+                             first.shape)[2])
+    s = 2j * np.pi * f[k]
+    y = extended_precision_response(sys_.A, sys_.B, sys_.C, s) + sys_.D + s * sys_.D1
+    return f[k], {name: float(np.max(np.abs(h[:, :, k] - y) / scale[:, None]))
+                  for name, h in results.items()}
 
 
 def time_sweep(all_cases, seed: int, steps: int = 4000, h: float = 1e-3) -> None:
@@ -204,17 +191,16 @@ def main() -> None:
             print(f"{label:44s} {sys_.n_states:6d} {grid:16s} {frf.method:14s} {err:8.1e}{extra}",
                   flush=True)
             if err > EXACT_ABOVE:
-                exact = exact_errors(sys_, f, {"railrig": frf.values, "dense": ref,
-                                               "refined": ref2}, ref2)
-                if exact is not None:
-                    fk, inp, errs = exact
-                    print(f"{'':44s} against 40 digits at {fk:.4g} Hz, input {inp}: "
-                          + ", ".join(f"{k} {v:.1e}" for k, v in errs.items()), flush=True)
-                    worst_exact = max(worst_exact, errs["railrig"])
+                fk, errs = exact_errors(sys_, f, {"railrig": frf.values, "dense": ref,
+                                                  "refined": ref2}, ref2)
+                print(f"{'':44s} against extended precision at {fk:.4g} Hz: "
+                      + ", ".join(f"{k} {v:.1e}" for k, v in errs.items()), flush=True)
+                worst_exact = max(worst_exact, errs["railrig"])
     print(f"{n_runs} responses in {time.perf_counter() - t0:.0f} s; largest error {worst:.1e}; "
           f"above 1e-9: {len(above)}{' (' + ', '.join(above) + ')' if above else ''}")
     if worst_exact:
-        print(f"largest railrig error against the 40-digit solves: {worst_exact:.1e}")
+        print(f"largest railrig error against the extended-precision solves: "
+              f"{worst_exact:.1e}")
 
 
 if __name__ == "__main__":

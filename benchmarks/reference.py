@@ -4,6 +4,9 @@
     The exact first-order-hold recursion in extended precision, independent of railrig's
     modal route and of the peers (defined and described in ``tests/oracles.py``, the same
     oracle as the tests use).
+``extended_precision_response``
+    ``C (sI − A)⁻¹ B`` at one frequency by Gaussian elimination in extended precision (also
+    from ``tests/oracles.py``).
 ``keep_freed_memory``
     glibc's malloc without ``mmap`` for large blocks and without trimming of the heap
     (``MALLOC_MMAP_MAX_=0``, ``MALLOC_TRIM_THRESHOLD_``), so memory a call frees stays with
@@ -29,7 +32,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from oracles import extended_precision_foh  # noqa: E402,F401  (re-exported for the benchmarks)
+from oracles import (  # noqa: E402,F401  (re-exported for the benchmarks)
+    extended_precision_foh,
+    extended_precision_response,
+)
 
 
 class Clock:
