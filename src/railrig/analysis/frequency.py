@@ -937,9 +937,10 @@ class ModalForm:
         each frequency while the last one changed an output by more than ``REFINE_TOL / 10``
         of its scale and at most half the change of the step before (iterative refinement
         converges linearly, by the relative error of the approximate inverse: next to a
-        nearly undamped pole one step may not be enough — measured 8e-9 → 1.1e-9 → 2e-10 of
+        nearly undamped pole one step may not be enough — measured 8e-9 → 1.1e-9 → 4e-10 of
         the output's largest |H| on a coach on the servo-hydraulic stand, 1 mHz from its 1 Hz
-        mode, ζ = 1.3e-4), at most ``REFINE_STEPS`` steps."""
+        mode, ζ = 1.3e-4), at most ``REFINE_STEPS`` steps; where they stall above that level,
+        :meth:`_direct` solves the frequency instead."""
         WB = self.WB if W is None else self.WB @ W                       # (r, k)
         Bw = self.B if W is None else self.B @ W                         # (n, k)
         n, k = Bw.shape
@@ -1015,8 +1016,9 @@ class ModalForm:
         # 996 states against 28 ms dense, and 85 ms for the complex LU itself), so the
         # fallback costs about one dense solve per frequency
         A_ld = self._state_matrix().astype(np.longdouble)
+        minus_a = -self.A.astype(complex)
         for j, sj in enumerate(s):
-            M = -self.A.astype(complex)
+            M = minus_a.copy()
             M[np.diag_indices(n)] += sj
             lu = sla.lu_factor(M, check_finite=False)
             X = sla.lu_solve(lu, Bw, check_finite=False).astype(ld)
@@ -1857,7 +1859,7 @@ def _modal_or_schur(sys_: StateSpace, s: np.ndarray, info: dict,
         if refined:
             info["route_reason"] += "; residual refinement where probes differed by more " \
                 f"than {REFINE_TOL:g}"
-            direct = len(getattr(form, "direct", ()))
+            direct = len(form.direct)
             if direct:
                 info["route_reason"] += (f", dense LU solves at {direct} frequencies where the "
                                          "refinement stalled")

@@ -581,27 +581,17 @@ class GrowthWarning(RailrigWarning):
 GROWTH_WARNING = float(np.e)
 
 
-def _warn_growth(sys_: StateSpace, lam, T11, Phi, h: float, duration: float) -> None:
-    """A :class:`GrowthWarning` when a mode that shows in the outputs grows by more than
-    ``GROWTH_WARNING`` over the record: from the kept modes ``lam`` and the split-off block
-    ``T11`` of the modal recursion, or from the eigenvalues μ of the transition matrix
-    ``Phi`` of the dense one (``Re λ = ln|μ| / h``)."""
-    if Phi is not None:
-        rates = np.log(np.abs(np.linalg.eigvals(Phi)) + 1e-300) / h
-    else:
-        rates = lam.real if lam is not None and len(lam) else np.zeros(0)
-        if T11 is not None:
-            rates = np.concatenate([rates, np.linalg.eigvals(T11).real])
-    if not len(rates):
-        return
-    worst = float(rates.max())
+def _warn_growth(sys_: StateSpace, rates: np.ndarray, duration: float) -> None:
+    """A :class:`GrowthWarning` when one of ``rates`` (the real parts of the eigenvalues
+    that can show, 1/s) makes the response grow by more than ``GROWTH_WARNING`` over the
+    record of length ``duration``."""
+    worst = float(np.max(rates, initial=-np.inf))
     if worst * duration > np.log(GROWTH_WARNING):
         warnings.warn(
-            f"system '{sys_.name}' is unstable: a mode with Re λ = {worst:.4g} 1/s shows in "
-            f"the outputs, so the response grows by up to e^{worst * duration:.3g} over the "
-            f"{duration:.4g} s record (and so do the rounding errors relative to where it "
-            "started); see railrig.equations.spectrum for the eigenvalues", GrowthWarning,
-            stacklevel=4)
+            f"system '{sys_.name}' is unstable: a mode with Re λ = {worst:.4g} 1/s, so the "
+            f"response grows by up to e^{worst * duration:.3g} over the {duration:.4g} s "
+            "record (and so do the rounding errors relative to where it started); see "
+            "railrig.equations.spectrum for the eigenvalues", GrowthWarning, stacklevel=4)
 
 
 def _run_chunks(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_states, out=None,
@@ -638,9 +628,13 @@ def _run_chunks(sys_, h, n_steps, sources, x0, t0, method, oo, chunk, want_state
     else:
         dense = discretize(sys_, h, method)
         kick_x = {k: sys_.B @ v for k, v in kicks.items()}
-    if n:
-        _warn_growth(sys_, rec.lam if use_modal else None, (rec.T11 if rec.q else None)
-                     if use_modal else None, None if use_modal else dense.Phi, h, duration)
+    if n and use_modal:
+        # the modes the recursion keeps (those that can show in the outputs) and its block
+        _warn_growth(sys_, np.concatenate([rec.lam.real, np.linalg.eigvals(rec.T11).real
+                                           if rec.q else np.zeros(0)]), duration)
+    elif n:
+        # every mode, from the eigenvalues μ of the transition matrix: Re λ = ln|μ| / h
+        _warn_growth(sys_, np.log(np.abs(np.linalg.eigvals(dense.Phi)) + 1e-300) / h, duration)
     for a in range(0, n_steps, chunk):
         b = min(n_steps, a + chunk)
         look = b < n_steps
