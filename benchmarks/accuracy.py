@@ -89,19 +89,6 @@ def cases(n_cases: int, seed: int):
     return out
 
 
-def refined_dense(sys_, f):
-    """``dense`` with one step of iterative refinement per frequency, (output, input, f)."""
-    n = sys_.n_states
-    out = np.empty((len(sys_.outputs), len(sys_.inputs), len(f)), dtype=complex)
-    for k, fk in enumerate(f):
-        s = 2j * np.pi * fk
-        M = s * np.eye(n) - sys_.A
-        X = np.linalg.solve(M, sys_.B)
-        X = X + np.linalg.solve(M, sys_.B - M @ X)
-        out[:, :, k] = sys_.C @ X + sys_.D + s * sys_.D1
-    return out
-
-
 def peer(sys_, f):
     """python-control + slycot's response (with the ``s D1`` term), (output, input, f)."""
     h = control.ss(sys_.A, sys_.B, sys_.C, sys_.D).frequency_response(2 * np.pi * f).complex
@@ -183,7 +170,7 @@ def main() -> None:
             worst = max(worst, err)
             extra = ""
             if err > EXPLAIN_ABOVE:
-                ref2 = refined_dense(sys_, f)
+                ref2 = dense(sys_, f, refine=True)
                 extra = (f"   {row_error(ref, ref2):.1e}, {row_error(peer(sys_, f), ref2):.1e}"
                          f" (railrig vs refined {row_error(frf.values, ref2):.1e})")
             if err > 1e-9:

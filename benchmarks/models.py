@@ -234,12 +234,16 @@ def row_error(h, ref):
     return float(np.max(np.abs(h - ref) / scale))
 
 
-def dense(sys_, f):
-    """H by one dense LU solve per frequency (the accuracy reference), (output, input, f)."""
+def dense(sys_, f, refine: bool = False):
+    """H by one dense LU solve per frequency (the accuracy reference), (output, input, f);
+    with ``refine`` one step of iterative refinement (a second solve with the residual)."""
     n = sys_.n_states
     out = np.empty((len(sys_.outputs), len(sys_.inputs), len(f)), dtype=complex)
     for k, fk in enumerate(f):
         s = 2j * np.pi * fk
-        out[:, :, k] = sys_.C @ np.linalg.solve(s * np.eye(n) - sys_.A, sys_.B) + sys_.D \
-            + s * sys_.D1
+        M = s * np.eye(n) - sys_.A
+        X = np.linalg.solve(M, sys_.B)
+        if refine:
+            X = X + np.linalg.solve(M, sys_.B - M @ X)
+        out[:, :, k] = sys_.C @ X + sys_.D + s * sys_.D1
     return out
